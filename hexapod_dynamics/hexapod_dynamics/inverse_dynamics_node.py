@@ -7,14 +7,24 @@ leg longer) with the leg lengths, velocities and accelerations of the same
 sample. Forces beyond the design's actuator.max_force are counted, warned
 about (throttled) and reported on ``diagnostics``; they are published as
 computed, since the controller saturates its own output.
+
+The forces are those of the motion the legs are commanded to make: each
+setpoint goes through the same projection into the workspace and the same
+leg speed and acceleration limiter as in the ``ik`` node
+(:class:`hexapod.limits.SetpointConditioner`), and where the limiter acts
+the forces are computed for the platform motion of the limited legs. For a
+step setpoint these are the forces of the speed-limited move, not the
+static forces of the end pose from the first instant on.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from hexapod.dynamics import inverse_dynamics
+from hexapod.limits import SetpointConditioner
 from hexapod_msgs.msg import LegState, PlatformState
-from hexapod_ros.conversions import leg_state_msg, platform_sample_from_msg, quaternion_is_valid
+from hexapod_ros.conversions import (leg_state_msg, platform_sample_from_msg, quaternion_is_valid,
+                                     stamp_seconds)
 from hexapod_ros.diagnostics import OK, WARN, DiagnosticsPublisher
 from hexapod_ros.main import run_node
 from hexapod_ros.params import declare_design
@@ -33,8 +43,13 @@ class InverseDynamicsNode(Node):
             description="Exact universal-joint kinematics (legs may spin) instead of the no-spin model",
             read_only=True))
         self.exact_ujoint = bool(self.get_parameter("exact_ujoint").value)
+        self.declare_parameter("limit_leg_motion", True, ParameterDescriptor(
+            description="Compute the forces for the leg motion limited as in the ik node (set it as the ik "
+                        "node's limit_leg_motion); false: for the setpoint as it comes", read_only=True))
+        self.conditioner = SetpointConditioner(self.design, bool(self.get_parameter("limit_leg_motion").value))
         self.max_force = self.design.actuator.max_force
-        self.counts = {"setpoints": 0, "rejected_non_finite": 0, "over_force_limit": 0}
+        self.counts = {"setpoints": 0, "rejected_non_finite": 0, "projected": 0, "motion_limited": 0,
+                       "limited_path_unsolved": 0, "over_force_limit": 0}
         self.peak_force = 0.0
         self.publisher = self.create_publisher(LegState, "legs/feedforward", STREAM_QOS)
         self.subscription = self.create_subscription(
@@ -59,8 +74,17 @@ class InverseDynamicsNode(Node):
             self.get_logger().warning("non-finite platform setpoint dropped", throttle_duration_sec=1.0)
             return
         self.counts["setpoints"] += 1
-        args = (s.t_base, s.R_base_platform, s.v_base, s.omega_base, s.a_base, s.alpha_base)
-        result = inverse_dynamics(self.design, *args, exact_ujoint=self.exact_ujoint)
+        c = self.conditioner.condition(s.t_base, s.R_base_platform, s.v_base, s.omega_base, s.a_base,
+                                       s.alpha_base, stamp_seconds(self, msg.header))
+        self.counts["projected"] += c.projected
+        self.counts["motion_limited"] += c.limited
+        motion = self.conditioner.motion(c)
+        if motion is None:  # forward kinematics of the limited legs failed: the (projected) setpoint itself
+            self.counts["limited_path_unsolved"] += 1
+            self.get_logger().warning("no platform pose for the limited leg setpoints; forces for the setpoint",
+                                      throttle_duration_sec=1.0)
+            motion = (c.t_base, c.R_base_platform, c.v_base, c.omega_base, c.a_base, c.alpha_base)
+        result = inverse_dynamics(self.design, *motion, exact_ujoint=self.exact_ujoint)
         forces = result.forces[0]
         peak = float(np.max(np.abs(forces)))
         self.peak_force = max(self.peak_force, peak)

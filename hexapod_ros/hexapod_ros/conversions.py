@@ -14,6 +14,9 @@ from hexapod.control import PidOutput
 from hexapod.transforms import quaternion_from_rotation, rotation_from_quaternion
 from hexapod_msgs.msg import LegState, PidState, PlatformState
 from numpy.typing import NDArray
+from rclpy.node import Node
+from rclpy.time import Time
+from std_msgs.msg import Header
 
 FloatArray = NDArray[np.float64]
 
@@ -65,6 +68,14 @@ def platform_sample_from_msg(msg: PlatformState) -> PlatformSample:
         a_base=_vec(msg.accel.linear),
         alpha_base=_vec(msg.accel.angular),
     )
+
+
+def stamp_seconds(node: Node, header: Header) -> float:
+    """A message's time, s: its header stamp, or the node's clock now if it is unstamped."""
+    stamp = Time.from_msg(header.stamp)
+    if stamp.nanoseconds == 0:
+        stamp = node.get_clock().now()
+    return stamp.nanoseconds * 1e-9
 
 
 def pose_msg(t_base: FloatArray, R_base_platform: FloatArray) -> Pose:

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from hexapod.control import LengthPid, PidGains
 from hexapod.design import Design
 from hexapod.dynamics import inverse_dynamics
-from hexapod.kinematics import inverse_kinematics
+from hexapod.kinematics import inverse_kinematics, platform_motion_from_legs
 from hexapod.limits import LegMotionLimiter
 from hexapod.trajectory import Step, Trajectory
 from hexapod.transforms import rpy_from_rotation
@@ -137,6 +137,7 @@ def simulate_step(
     seed: int = 0,
     limit_leg_motion: bool = True,
     setpoint_rate: float | None = None,
+    feedforward_path: str = "limited",
 ) -> StepResponse:
     """Run one step case in closed loop on the virtual device's plant and compute its figures.
 
@@ -164,6 +165,13 @@ def simulate_step(
         trajectory, ik and inverse_dynamics rate; a divisor of
         ``control_rate``): the PID holds each until the next, as the nodes
         do. Default: every control period.
+    feedforward_path : "limited" or "reference"
+        The motion the feed-forward is computed for: the platform motion that
+        the limited leg setpoints describe (the default, as the
+        ``inverse_dynamics`` node does it:
+        :func:`hexapod.kinematics.platform_motion_from_legs`), or the
+        reference pose itself (for the ideal step: the static forces of the
+        end pose from the step on, while the legs are still on their way).
     """
     from hexapod.device.mujoco_plant import MujocoPlant  # optional dependency (mujoco)
     from hexapod.device.plant import DriveMode
@@ -186,12 +194,18 @@ def simulate_step(
         hold = int(round(control_rate / setpoint_rate)) if setpoint_rate > 0 else 0
         if hold < 1 or abs(hold * setpoint_rate - control_rate) > 1e-6 * control_rate:
             raise ValueError(f"setpoint_rate {setpoint_rate} Hz must divide control_rate {control_rate} Hz")
-    setpoint_L, setpoint_Ldot = kin.L.copy(), kin.Ldot.copy()
+    if feedforward_path not in ("reference", "limited"):
+        raise ValueError(f"feedforward_path {feedforward_path!r}: use 'reference' or 'limited'")
+    setpoint_L, setpoint_Ldot, setpoint_Lddot = kin.L.copy(), kin.Ldot.copy(), kin.Lddot.copy()
     if limit_leg_motion:
         limiter = LegMotionLimiter(design.actuator.max_speed, design.actuator.max_acceleration)
         limiter.reset(kin.L[0])
         for k in range(hold, n, hold):
-            setpoint_L[k], setpoint_Ldot[k], _, _ = limiter.step(hold * dt, kin.L[k], kin.Ldot[k])
+            setpoint_L[k], setpoint_Ldot[k], setpoint_Lddot[k], _ = limiter.step(hold * dt, kin.L[k], kin.Ldot[k])
+    if feedforward_path == "limited":
+        path = platform_motion_from_legs(design, setpoint_L, setpoint_Ldot, setpoint_Lddot)
+        ff_forces = inverse_dynamics(design, path.t_base, path.R_base_platform, path.v_base, path.omega_base,
+                                     path.a_base, path.alpha_base).forces
     if hold > 1:  # each setpoint and feed-forward held until the next arrives
         held = (np.arange(n) // hold) * hold
         setpoint_L, setpoint_Ldot, ff_forces = setpoint_L[held], setpoint_Ldot[held], ff_forces[held]

@@ -612,6 +612,60 @@ def forward_kinematics(
     return ForwardKinematicsResult(t, R, success, residual, iterations, tuple(reason.tolist()))
 
 
+@dataclass(frozen=True)
+class PlatformMotion:
+    """Platform pose, twist and acceleration of the origin O_P, all in ``base``.
+
+    Fields carry a leading axis N (one row per sample).
+    """
+
+    t_base: FloatArray  #: (N, 3) m
+    R_base_platform: FloatArray  #: (N, 3, 3)
+    v_base: FloatArray  #: (N, 3) m/s
+    omega_base: FloatArray  #: (N, 3) rad/s
+    a_base: FloatArray  #: (N, 3) m/s^2
+    alpha_base: FloatArray  #: (N, 3) rad/s^2
+    success: BoolArray  #: (N,) forward kinematics converged
+
+
+def platform_motion_from_legs(
+    design: Design,
+    lengths: ArrayLike,
+    length_rates: ArrayLike,
+    length_accelerations: ArrayLike,
+    guess: tuple[ArrayLike, ArrayLike] | None = None,
+) -> PlatformMotion:
+    """The platform motion that moves the legs as given: the inverse of :func:`inverse_kinematics`.
+
+    The pose comes from :func:`forward_kinematics`; the twist solves
+    ``J [v; omega] = Ldot``; the acceleration solves
+    ``J [a; alpha] = Lddot - Lddot(v, omega, a = 0, alpha = 0)``, the second
+    term being the velocity-product part of the leg accelerations. So
+    ``inverse_kinematics`` of the result gives back the leg lengths, rates
+    and accelerations (no-spin legs). Used to compute the feed-forward of a
+    leg-space path, such as the output of :class:`hexapod.limits.LegMotionLimiter`.
+
+    Parameters
+    ----------
+    lengths, length_rates, length_accelerations : array_like, shape (6,) or (N, 6), m, m/s, m/s^2
+    guess : (t_base, R_base_platform), optional
+        Starting pose(s) of the forward kinematics (default home).
+    """
+    L = np.atleast_2d(np.asarray(lengths, dtype=float))
+    Ldot = np.broadcast_to(np.asarray(length_rates, dtype=float), L.shape)
+    Lddot = np.broadcast_to(np.asarray(length_accelerations, dtype=float), L.shape)
+    fk = forward_kinematics(design, L, guess)
+    t, R = np.atleast_2d(fk.t_base), fk.R_base_platform.reshape(-1, 3, 3)
+    b, p = design_attachments(design)
+    J = jacobian(b, p, t, R)
+    twist = _solve_each(J, Ldot)
+    v, omega = twist[:, :3], twist[:, 3:]
+    zero = np.zeros_like(v)
+    velocity_part = leg_kinematics(b, p, t, R, v, omega, zero, zero).Lddot
+    accel = _solve_each(J, Lddot - velocity_part)
+    return PlatformMotion(t, R, v, omega, accel[:, :3], accel[:, 3:], np.atleast_1d(fk.success))
+
+
 def _solve_each(J: FloatArray, rhs: FloatArray) -> FloatArray:
     """Solve N systems ``J x = rhs``; NaN rows where a J is singular."""
     try:

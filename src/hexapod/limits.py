@@ -6,6 +6,10 @@
   ray from home map continuously onto the workspace boundary: no jumps.
 - :class:`LegMotionLimiter`: leg length commands limited to the actuator's
   speed and acceleration, transparent while the commands stay within them.
+- :class:`SetpointConditioner`: both of the above and the inverse kinematics
+  for a stream of platform setpoints (what the ``ik`` node does), and the
+  platform motion the limited legs describe (what the ``inverse_dynamics``
+  node computes the feed-forward for).
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from hexapod.design import Design
-from hexapod.kinematics import is_reachable
+from hexapod.kinematics import inverse_kinematics, is_reachable, platform_motion_from_legs
 
 FloatArray = NDArray[np.float64]
 
@@ -168,3 +172,112 @@ class LegMotionLimiter:
             length = target.copy()
         self.length, self.velocity = length, v_out
         return length.copy(), v_out.copy(), acceleration, limited
+
+
+@dataclass(frozen=True, eq=False)
+class ConditionedSetpoint:
+    """One platform setpoint after :meth:`SetpointConditioner.condition`, all in ``base``."""
+
+    t_base: FloatArray  #: (3,) m, the pose after projection into the workspace
+    R_base_platform: FloatArray  #: (3, 3)
+    v_base: FloatArray  #: (3,) m/s, twist and acceleration scaled with the projection
+    omega_base: FloatArray  #: (3,) rad/s
+    a_base: FloatArray  #: (3,) m/s^2
+    alpha_base: FloatArray  #: (3,) rad/s^2
+    lengths: FloatArray  #: (6,) m, the leg setpoints after the motion limiter
+    length_rates: FloatArray  #: (6,) m/s
+    length_accelerations: FloatArray  #: (6,) m/s^2
+    scale: float  #: projection scale (1: the pose was reachable)
+    limited: bool  #: the leg motion limiter changed the leg setpoints
+
+    @property
+    def projected(self) -> bool:
+        """True when the pose was moved into the workspace."""
+        return self.scale < 1.0
+
+
+class SetpointConditioner:
+    """Platform setpoints to safe leg setpoints: projection, inverse kinematics, motion limiter.
+
+    For each setpoint in turn, :meth:`condition` projects an unreachable
+    pose towards home (:func:`project_towards_home`, twist and acceleration
+    scaled alike), computes the leg lengths, rates and accelerations and
+    passes them through a synchronised :class:`LegMotionLimiter` with the
+    design's ``actuator.max_speed`` and ``actuator.max_acceleration``.
+
+    :meth:`motion` gives the platform motion that the limited leg setpoints
+    describe. The ``ik`` node and the ``inverse_dynamics`` node each run a
+    conditioner on the same ``platform/setpoint`` stream, so the
+    feed-forward is computed for the motion the legs are commanded to make.
+    For a step that is the speed-limited move, not the static forces of the
+    end pose from the first instant on.
+
+    Parameters
+    ----------
+    design : Design
+    limit_leg_motion : bool
+        False: no motion limiter (projection and inverse kinematics only).
+    """
+
+    def __init__(self, design: Design, limit_leg_motion: bool = True) -> None:
+        self.design = design
+        act = design.actuator
+        self.limiter = LegMotionLimiter(act.max_speed, act.max_acceleration) if limit_leg_motion else None
+        self.last_time: float | None = None
+        self._last_pose: tuple[FloatArray, FloatArray] | None = None
+
+    def reset(self) -> None:
+        """Forget the previous setpoints: the next one is taken as it comes."""
+        self.last_time = None
+        self._last_pose = None
+
+    def condition(self, t_base: ArrayLike, R_base_platform: ArrayLike, v_base: ArrayLike,
+                  omega_base: ArrayLike, a_base: ArrayLike, alpha_base: ArrayLike,
+                  time: float) -> ConditionedSetpoint:
+        """Condition the setpoint stamped ``time`` (s).
+
+        The inputs must be finite, shapes (3,) and (3, 3). The limiter runs
+        with the time since the previous setpoint; on the first setpoint, or
+        when time does not advance, it restarts at this setpoint.
+        """
+        t = np.asarray(t_base, dtype=float).reshape(3)
+        R = np.asarray(R_base_platform, dtype=float).reshape(3, 3)
+        twist = [np.asarray(x, dtype=float).reshape(3) for x in (v_base, omega_base, a_base, alpha_base)]
+        projection = project_towards_home(self.design, t, R)
+        if projection.projected:
+            t, R = projection.t_base, projection.R_base_platform
+            twist = [x * projection.scale for x in twist]
+        v, w, a, alpha = twist
+        kin = inverse_kinematics(self.design, t, R, v, w, a, alpha)
+        length, rate, accel = kin.L[0], kin.Ldot[0], kin.Lddot[0]
+        dt = 0.0 if self.last_time is None else float(time) - self.last_time
+        self.last_time = float(time)
+        limited = False
+        if self.limiter is not None:
+            if dt <= 0.0:
+                self.limiter.reset(length, np.clip(rate, -self.limiter.max_speed, self.limiter.max_speed))
+            else:
+                lim_length, lim_rate, lim_accel, limited = self.limiter.step(dt, length, rate)
+                if limited:
+                    length, rate, accel = lim_length, lim_rate, lim_accel
+        return ConditionedSetpoint(t, R, v, w, a, alpha, length, rate, accel, projection.scale, limited)
+
+    def motion(self, setpoint: ConditionedSetpoint) -> tuple[FloatArray, ...] | None:
+        """``(t, R, v, omega, a, alpha)`` of the platform moving the legs as ``setpoint`` commands them.
+
+        Unlimited setpoints give their own (projected) motion. Limited ones
+        give :func:`hexapod.kinematics.platform_motion_from_legs` of the leg
+        setpoints, warm-started from the previous pose; None if its
+        forward kinematics does not converge.
+        """
+        if not setpoint.limited:
+            self._last_pose = (setpoint.t_base, setpoint.R_base_platform)
+            return (setpoint.t_base, setpoint.R_base_platform, setpoint.v_base, setpoint.omega_base,
+                    setpoint.a_base, setpoint.alpha_base)
+        m = platform_motion_from_legs(self.design, setpoint.lengths, setpoint.length_rates,
+                                      setpoint.length_accelerations, self._last_pose)
+        if not bool(m.success[0]):
+            self._last_pose = None
+            return None
+        self._last_pose = (m.t_base[0], m.R_base_platform[0])
+        return (m.t_base[0], m.R_base_platform[0], m.v_base[0], m.omega_base[0], m.a_base[0], m.alpha_base[0])

@@ -11,10 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hexapod.casestudy import simulate_step, step_metrics
+from hexapod.casestudy import CASES, simulate_step, step_metrics
 from hexapod.casestudy_cli import read_gains_file, write_gains_file
 from hexapod.control import PidGains
 from hexapod.design import load_design
+from hexapod.limits import SetpointConditioner
+from hexapod.trajectory import Step, Trajectory
 
 pytest.importorskip("mujoco")
 
@@ -61,6 +63,26 @@ def test_feedforward_improves_the_pitch_step(shipped) -> None:
     without = simulate_step(design, "pitch", gains, feedforward=False)
     assert with_ff.pose_metrics.overshoot_percent < without.pose_metrics.overshoot_percent
     assert with_ff.cross_coupling < without.cross_coupling
+
+
+def test_feedforward_is_computed_for_the_limited_path_as_the_graph_does(shipped) -> None:
+    """The simulated loop's leg setpoints are the SetpointConditioner's (the ik and
+    inverse_dynamics nodes' processing) on the same samples. A feed-forward
+    for the speed-limited move, not for the ideal step, is what keeps the
+    pitch step from swaying the platform sideways."""
+    design, gains = shipped
+    limited = simulate_step(design, "pitch", gains)
+    reference = simulate_step(design, "pitch", gains, feedforward_path="reference")
+    axis, size = CASES["pitch"]
+    ref = Trajectory.about_home(design, [(axis, Step(size, start=0.5))]).sample(limited.time)
+    conditioner = SetpointConditioner(design)
+    for k, time in enumerate(limited.time):
+        out = conditioner.condition(ref.t_base[k], ref.R_base_platform[k], ref.v_base[k], ref.omega_base[k],
+                                    ref.a_base[k], ref.alpha_base[k], time)
+        np.testing.assert_allclose(out.lengths, limited.setpoint_lengths[k], rtol=0, atol=1e-12)
+    assert limited.cross_coupling < 0.5 * reference.cross_coupling
+    with pytest.raises(ValueError, match="feedforward_path"):
+        simulate_step(design, "pitch", gains, duration=0.1, feedforward_path="ideal")
 
 
 def test_default_gains_are_stable_on_both_cases() -> None:

@@ -24,6 +24,7 @@ from hexapod.kinematics import (
     is_reachable,
     jacobian,
     leg_kinematics,
+    platform_motion_from_legs,
     rotation_from_rotation_vector,
     stroke_margin,
     ujoint_axes,
@@ -210,6 +211,50 @@ def test_forward_kinematics_round_trip_from_home(design: Design, points) -> None
     assert res.residual.max() < 1e-12
     assert_allclose(res.t_base, t, rtol=0, atol=1e-10)
     assert_allclose(res.R_base_platform, R, rtol=0, atol=1e-10)
+
+
+def test_platform_motion_from_legs_inverts_inverse_kinematics(design: Design) -> None:
+    # The smooth 6-DOF trajectory: pose, twist and acceleration all exercised.
+    t, R, v, omega, a, alpha = _trajectory(design, np.linspace(0.0, 5.0, 60))
+    kin = inverse_kinematics(design, t, R, v, omega, a, alpha)
+    m = platform_motion_from_legs(design, kin.L, kin.Ldot, kin.Lddot)
+    assert m.success.all()
+    assert_allclose(m.t_base, t, rtol=0, atol=1e-10)
+    assert_allclose(m.R_base_platform, R, rtol=0, atol=1e-10)
+    assert_allclose(m.v_base, v, rtol=0, atol=1e-9)
+    assert_allclose(m.omega_base, omega, rtol=0, atol=1e-8)
+    assert_allclose(m.a_base, a, rtol=0, atol=1e-8)
+    assert_allclose(m.alpha_base, alpha, rtol=0, atol=1e-7)
+    # One sample without a sample axis, warm-started.
+    one = platform_motion_from_legs(design, kin.L[7], kin.Ldot[7], kin.Lddot[7], guess=(t[6], R[6]))
+    assert one.t_base.shape == (1, 3)
+    assert_allclose(one.alpha_base[0], alpha[7], rtol=0, atol=1e-7)
+
+
+def test_platform_motion_from_legs_matches_finite_differences_of_the_pose(design: Design) -> None:
+    # An independent check of the twist and acceleration: differentiate the
+    # forward-kinematics pose of a leg path that is not from inverse kinematics.
+    tau = np.linspace(0.0, 1.0, 2001)
+    h = tau[1] - tau[0]
+    L0 = inverse_kinematics(design, np.array([0, 0, design.geometry.home_height]), np.eye(3)).L[0]
+    shape = np.array([1.0, -0.5, 0.8, -1.0, 0.3, 0.6]) * 4e-3  # m, a leg-space direction
+    L = L0 + np.sin(2 * np.pi * tau)[:, None] * shape
+    Ldot = 2 * np.pi * np.cos(2 * np.pi * tau)[:, None] * shape
+    Lddot = -(2 * np.pi) ** 2 * np.sin(2 * np.pi * tau)[:, None] * shape
+    m = platform_motion_from_legs(design, L, Ldot, Lddot)
+    assert m.success.all()
+    k = slice(1, -1)
+    v_fd = (m.t_base[2:] - m.t_base[:-2]) / (2 * h)
+    a_fd = (m.v_base[2:] - m.v_base[:-2]) / (2 * h)
+    dR = m.R_base_platform[2:] - m.R_base_platform[:-2]
+    W = dR @ m.R_base_platform[k].transpose(0, 2, 1) / (2 * h)  # [omega]x
+    omega_fd = np.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]], axis=1)
+    alpha_fd = (m.omega_base[2:] - m.omega_base[:-2]) / (2 * h)
+    # Central differences with h = 0.5 ms are good to about (2 pi h)^2 / 6 = 2e-6 relative.
+    assert_allclose(m.v_base[k], v_fd, rtol=0, atol=1e-5 * np.abs(m.v_base).max())
+    assert_allclose(m.omega_base[k], omega_fd, rtol=0, atol=1e-4 * np.abs(m.omega_base).max())
+    assert_allclose(m.a_base[k], a_fd, rtol=0, atol=1e-4 * np.abs(m.a_base).max())
+    assert_allclose(m.alpha_base[k], alpha_fd, rtol=0, atol=1e-4 * np.abs(m.alpha_base).max())
 
 
 def test_forward_kinematics_single_sample_and_warm_start(design: Design, points) -> None:

@@ -7,9 +7,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from hexapod.design import load_design
-from hexapod.kinematics import is_reachable
-from hexapod.limits import LegMotionLimiter, project_towards_home
-from hexapod.transforms import rotation_from_rpy
+from hexapod.kinematics import inverse_kinematics, is_reachable
+from hexapod.limits import LegMotionLimiter, SetpointConditioner, project_towards_home
+from hexapod.transforms import rotation_from_rpy, rpy_from_rotation
 
 
 @pytest.fixture(scope="module")
@@ -111,3 +111,106 @@ def test_synchronized_limiter_moves_all_legs_along_the_line_in_leg_space() -> No
     out = [free.step(dt, target)[0] for _ in range(300)]
     p = (np.array(out) - start) / (target - start)
     assert np.max(np.ptp(p, axis=1)) > 0.2
+
+
+# ------------------------------------------------------------ setpoint conditioner
+def _home(design):
+    return np.array([0.0, 0.0, design.geometry.home_height]), np.eye(3)
+
+
+def _still(t, R, time):
+    z = np.zeros(3)
+    return (t, R, z, z, z, z, time)
+
+
+def test_conditioner_is_transparent_for_motion_within_the_limits(design) -> None:
+    c = SetpointConditioner(design)
+    dt = 0.002
+    for k in range(500):
+        time = k * dt
+        w = 2 * np.pi * 0.5
+        pitch, rate, acc = 0.02 * np.sin(w * time), 0.02 * w * np.cos(w * time), -0.02 * w * w * np.sin(w * time)
+        t, R = _home(design)[0], rotation_from_rpy([0.0, pitch, 0.0])
+        omega, alpha = np.array([0.0, rate, 0.0]), np.array([0.0, acc, 0.0])
+        out = c.condition(t, R, np.zeros(3), omega, np.zeros(3), alpha, time)
+        assert not out.limited and not out.projected
+        kin = inverse_kinematics(design, t, R, np.zeros(3), omega, np.zeros(3), alpha)
+        np.testing.assert_array_equal(out.lengths, kin.L[0])
+        motion = c.motion(out)
+        np.testing.assert_array_equal(motion[1], R)
+        np.testing.assert_array_equal(motion[3], omega)
+
+
+def test_conditioned_step_is_the_limited_leg_path_and_its_motion_moves_those_legs(design) -> None:
+    """A 10 deg pitch step: the legs as LegMotionLimiter moves them; the motion reproduces them."""
+    c = SetpointConditioner(design)
+    act = design.actuator
+    ref = LegMotionLimiter(act.max_speed, act.max_acceleration)
+    t0, R0 = _home(design)
+    R1 = rotation_from_rpy([0.0, np.radians(10.0), 0.0])
+    L1 = inverse_kinematics(design, t0, R1).L[0]
+    dt = 0.002
+    pitches, limited = [], 0
+    for k in range(300):
+        R = R0 if k < 10 else R1
+        out = c.condition(*_still(t0, R, 1.0 + k * dt))
+        if k == 0:
+            ref.reset(out.lengths)
+        else:
+            L, Ld, Ldd, was_limited = ref.step(dt, inverse_kinematics(design, t0, R).L[0], np.zeros(6))
+            assert out.limited == was_limited
+            if not was_limited:  # on the target: the target's own rates (at rest)
+                Ld, Ldd = np.zeros(6), np.zeros(6)
+            # (the conditioner's dt is a difference of stamps: equal to rounding)
+            np.testing.assert_allclose(out.lengths, L, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(out.length_rates, Ld, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(out.length_accelerations, Ldd, rtol=0, atol=1e-9)
+        limited += out.limited
+        t, R_m, v, omega, a, alpha = c.motion(out)
+        kin = inverse_kinematics(design, t, R_m, v, omega, a, alpha)
+        np.testing.assert_allclose(kin.L[0], out.lengths, atol=1e-10)
+        np.testing.assert_allclose(kin.Ldot[0], out.length_rates, atol=1e-10)
+        np.testing.assert_allclose(kin.Lddot[0], out.length_accelerations, atol=1e-8)
+        pitches.append(rpy_from_rotation(R_m)[1])
+    assert limited > 100  # the step takes about 0.3 s at 32 mm/s
+    np.testing.assert_allclose(out.lengths, L1, atol=1e-9)
+    pitches = np.array(pitches)
+    # The platform pitches over and does not come back, but for the limiter's
+    # discrete braking at the end (under 1 urad).
+    assert np.diff(pitches).min() >= -1e-6
+    assert np.argmin(np.diff(pitches)) > 100
+    assert pitches[-1] == pytest.approx(np.radians(10.0), abs=1e-9)
+
+
+def test_conditioner_projects_unreachable_poses_and_scales_their_rates(design) -> None:
+    c = SetpointConditioner(design)
+    t0, R0 = _home(design)
+    c.condition(*_still(t0, R0, 0.0))
+    v = np.array([0.0, 0.0, 0.01])
+    out = c.condition(t0 + np.array([0.0, 0.0, 0.05]), R0, v, np.zeros(3), np.zeros(3), np.zeros(3), 0.002)
+    assert out.projected and 0 < out.scale < 1
+    assert is_reachable(design, out.t_base, out.R_base_platform)[0]
+    np.testing.assert_allclose(out.v_base, out.scale * v)
+    assert out.limited  # a jump of several cm is slowed down, too
+
+
+def test_conditioner_restarts_when_time_does_not_advance(design) -> None:
+    c = SetpointConditioner(design)
+    t0, R0 = _home(design)
+    c.condition(*_still(t0, R0, 5.0))
+    far = t0 + np.array([0.0, 0.0, 0.004])
+    assert c.condition(*_still(far, R0, 5.002)).limited
+    for time in (5.002, 4.0):  # the same stamp again, then an earlier one
+        out = c.condition(*_still(far, R0, time))
+        assert not out.limited
+        np.testing.assert_array_equal(out.lengths, inverse_kinematics(design, far, R0).L[0])
+    c.reset()
+    assert not c.condition(*_still(t0, R0, 10.0)).limited
+
+
+def test_conditioner_without_motion_limit_only_projects(design) -> None:
+    c = SetpointConditioner(design, limit_leg_motion=False)
+    t0, R0 = _home(design)
+    c.condition(*_still(t0, R0, 0.0))
+    out = c.condition(*_still(t0 + np.array([0.0, 0.0, 0.004]), R0, 0.002))
+    assert not out.limited

@@ -4,15 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from rclpy.duration import Duration
 from hexapod.design import load_design
 from hexapod.dynamics import MassProperties
 from hexapod.geometry import attachment_points
+from hexapod.kinematics import inverse_kinematics, platform_motion_from_legs
 from hexapod.transforms import rotation_from_rpy
 from hexapod.virtual_work import virtual_work_forces
 from hexapod_msgs.msg import LegState, PlatformState
 from rosutil import exchange, node_process
 
-from hexapod_ros.conversions import PlatformSample, platform_state_msg
+from hexapod_ros.conversions import PlatformSample, platform_sample_from_msg, platform_state_msg
 from hexapod_ros.qos import STREAM_QOS
 
 
@@ -32,13 +34,14 @@ def test_feedforward_forces_match_the_virtual_work_solution(ros) -> None:
             rotation_from_rpy(rng.normal(scale=0.04, size=3)),
             rng.normal(scale=0.02, size=3), rng.normal(scale=0.2, size=3),
             rng.normal(scale=1.0, size=3), rng.normal(scale=5.0, size=3)))
-    with node_process("hexapod_dynamics", "inverse_dynamics") as node:
+    # Independent samples far apart in pose: without the leg motion limiter, the forces are
+    # those of each setpoint as it comes.
+    with node_process("hexapod_dynamics", "inverse_dynamics", params={"limit_leg_motion": "false"}) as node:
         assert ros.spin_until(lambda: pub.get_subscription_count() > 0, 20.0), node.output
         for k, s in enumerate(samples):
             msg = platform_state_msg(s, ros.node.get_clock().now().to_msg())
             got = exchange(ros, pub, received, msg)
             # Same sample as the message carries it (pose through a quaternion).
-            from hexapod_ros.conversions import platform_sample_from_msg
             m = platform_sample_from_msg(msg)
             expected = virtual_work_forces(b, p, mp, m.t_base, m.R_base_platform, m.v_base, m.omega_base,
                                            m.a_base, m.alpha_base)
@@ -48,6 +51,54 @@ def test_feedforward_forces_match_the_virtual_work_solution(ros) -> None:
                 assert np.all(got.force > design.moving_body.mass * design.gravity / 6)
                 np.testing.assert_allclose(got.velocity, 0.0, atol=1e-15)
         assert node.proc.poll() is None
+
+
+@pytest.mark.timeout(60)
+def test_feedforward_of_a_step_is_for_the_speed_limited_move(ros) -> None:
+    """A 10 deg pitch step at 500 Hz: the forces are those of the move the limited legs make."""
+    design = load_design("miniature")
+    b, p = attachment_points(design.geometry)
+    mp = MassProperties.from_design(design)
+    received: list[LegState] = []
+    ros.node.create_subscription(LegState, "legs/feedforward", received.append, STREAM_QOS)
+    pub = ros.node.create_publisher(PlatformState, "platform/setpoint", STREAM_QOS)
+    home = np.array([0, 0, design.geometry.home_height])
+    R1 = rotation_from_rpy([0.0, np.radians(10.0), 0.0])
+    start = ros.node.get_clock().now()
+
+    def setpoint(k: int) -> PlatformState:
+        s = PlatformSample(home, np.eye(3) if k < 5 else R1, *(np.zeros(3),) * 4)
+        return platform_state_msg(s, (start + Duration(nanoseconds=2_000_000 * k)).to_msg())
+
+    with node_process("hexapod_dynamics", "inverse_dynamics") as node:
+        assert ros.spin_until(lambda: pub.get_subscription_count() > 0, 20.0), node.output
+        exchange(ros, pub, received, setpoint(0))  # the path is there: no setpoint is lost from now on
+        n = 250
+        for k in range(1, n):  # one at a time (the publishers keep the last 10)
+            pub.publish(setpoint(k))
+            assert ros.spin_until(lambda: len(received) > 0 and received[-1].header.stamp == setpoint(k).header.stamp,
+                                  5.0), node.output
+    by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in received}
+    answers = [by_stamp[(msg.header.stamp.sec, msg.header.stamp.nanosec)] for msg in map(setpoint, range(n))]
+    L = np.array([m.length for m in answers])
+    Ldot = np.array([m.velocity for m in answers])
+    Lddot = np.array([m.acceleration for m in answers])
+    force = np.array([m.force for m in answers])
+    # The legs move at most at the actuator speed, and take their time: 13 mm at 32 mm/s.
+    assert np.abs(Ldot).max() <= design.actuator.max_speed + 1e-12
+    end = inverse_kinematics(design, home, R1).L[0]
+    assert np.abs(L[100] - end).max() > 1e-3
+    np.testing.assert_allclose(L[-1], end, atol=1e-9)
+    # The forces are those of the platform motion the published legs describe (virtual work:
+    # an independent method), not the static forces of the end pose.
+    m = platform_motion_from_legs(design, L, Ldot, Lddot)
+    assert m.success.all()
+    for k in range(n):
+        expected = virtual_work_forces(b, p, mp, m.t_base[k], m.R_base_platform[k], m.v_base[k],
+                                       m.omega_base[k], m.a_base[k], m.alpha_base[k])
+        np.testing.assert_allclose(force[k], np.ravel(expected), rtol=1e-7, atol=1e-7)
+    static_end = virtual_work_forces(b, p, mp, home, R1, *(np.zeros(3),) * 4)
+    assert np.abs(force[20] - np.ravel(static_end)).max() > 1.0  # N: on the way, not yet at the end pose
 
 
 @pytest.mark.timeout(60)
