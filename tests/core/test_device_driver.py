@@ -150,6 +150,40 @@ def test_a_lost_device_is_a_fault_and_a_new_one_is_not_engaged_until_asked(sessi
 
 
 @pytest.mark.timeout(60)
+def test_commands_are_refused_while_a_device_found_engaged_after_a_reconnection_is_parked(
+        tmp_path) -> None:
+    # No command watchdog: its PARK would wait in the stalled device's input and park it first.
+    session = Session(tmp_path, command_timeout=0.0)
+    try:
+        _refused_after_reconnection(session)
+    finally:
+        session.close()
+
+
+def _refused_after_reconnection(session: Session) -> None:
+    session.engage()
+    home = design_home_lengths(DESIGN)
+    # The device stalls (its clock too, so its watchdog does not trip): the driver loses the link.
+    session.device.stop()
+    assert wait_for(lambda: session.driver.status.state == DeviceState.FAULT, 3.0, session.driver)
+    answers = []
+
+    def on_status(status) -> None:
+        session.states.append(status)
+        if status.state == DeviceState.ENGAGED and "reconnected" in status.reason:
+            answers.append(session.driver.command(CommandMode.LENGTH, home))  # before PARK is done
+
+    session.driver.on_status = on_status
+    session.device.start()
+    assert wait_for(lambda: session.driver.status.state == DeviceState.PARKED, 5.0, session.driver)
+    assert answers, [(s.state.name, s.reason) for s in session.states[-5:]]
+    assert not any(a.sent for a in answers) and all("engage to resume" in a.reason for a in answers)
+    assert session.driver.engage()[0]
+    assert wait_for(lambda: session.driver.status.state == DeviceState.ENGAGED, 5.0, session.driver)
+    assert session.driver.command(CommandMode.LENGTH, home).sent
+
+
+@pytest.mark.timeout(60)
 def test_reconnection_backs_off_while_the_port_is_missing(tmp_path) -> None:
     link = str(tmp_path / "nothing-here")
     driver = DeviceDriver(DESIGN, DriverConfig(url=link, reconnect_backoff_initial=0.05,

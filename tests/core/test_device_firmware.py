@@ -347,13 +347,16 @@ def test_imu_at_rest_reads_gravity_up_and_no_rotation() -> None:
 
 
 def test_imu_noise_and_bias_have_the_configured_statistics() -> None:
-    host = Host(accel_noise=0.05, accel_bias=(0.1, -0.2, 0.0), gyro_noise=0.01, seed=3)
+    host = Host(accel_noise=0.05, accel_bias=(0.1, -0.2, 0.0), gyro_noise=0.01,
+                gyro_bias=(0.02, 0.0, -0.03), seed=3)
     host.hello()
     samples = of(ImuSample, host.run(5.0, heartbeat=None))
     force = np.array([imu_sample_to_si(s)[0] for s in samples])
     rate = np.array([imu_sample_to_si(s)[1] for s in samples])
     n = len(samples)
     np.testing.assert_allclose(force.mean(axis=0), [0.1, -0.2, G0], atol=4 * 0.05 / math.sqrt(n))
+    # At rest the gyroscope reads its bias alone (one count is 250 deg/s / 32768 = 0.13 mrad/s).
+    np.testing.assert_allclose(rate.mean(axis=0), [0.02, 0.0, -0.03], atol=4 * 0.01 / math.sqrt(n))
     np.testing.assert_allclose(force.std(axis=0), 0.05, rtol=0.1)
     np.testing.assert_allclose(rate.std(axis=0), 0.01, rtol=0.1)
 

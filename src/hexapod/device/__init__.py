@@ -22,8 +22,9 @@ Host side (what the ``driver`` node wraps):
   state machine, command clamping, watchdogs, reconnection;
 - :mod:`~hexapod.device.estimation`: leg velocity filter and device clock map.
 
-Tests: :mod:`~hexapod.device.shim` (:class:`CorruptingRelay`) flips bits
-between host and device. See ``docs/driver.md``.
+Relays: :mod:`~hexapod.device.shim`: :class:`CorruptingRelay` flips bits
+between host and device (tests), :class:`SocketBridge` serves a device port
+on TCP for ``socket://`` hosts. See ``docs/driver.md``.
 
 Example
 -------
@@ -61,6 +62,7 @@ __all__ = [
     "PseudoTerminal",
     "SerialLink",
     "SimplePlant",
+    "SocketBridge",
     "VirtualDevice",
     "VirtualFirmware",
     "make_plant",
@@ -79,8 +81,8 @@ def __getattr__(name: str) -> object:
         from hexapod.device.link import SerialLink
 
         return SerialLink
-    if name == "CorruptingRelay":
-        from hexapod.device.shim import CorruptingRelay
+    if name in ("CorruptingRelay", "SocketBridge"):
+        from hexapod.device import shim
 
-        return CorruptingRelay
+        return getattr(shim, name)
     raise AttributeError(f"module 'hexapod.device' has no attribute {name!r}")

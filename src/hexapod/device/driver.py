@@ -238,6 +238,7 @@ class DriverCounters:
     acks_missing: int = 0
     nacks: int = 0
     unexpected_frames: int = 0
+    echoed_frames: int = 0  #: host-to-device frames read back from the port (a loopback, not a device)
     watchdog_parks: int = 0
     link_losses: int = 0
     reconnects: int = 0
@@ -337,8 +338,10 @@ class DeviceDriver:
         self._handshake_started = 0.0
         self._last_hello = 0.0
         self._handshake_error = ""
+        self._echoes = 0  # host-to-device frames read back during this handshake
         self._had_session = False
         self._park_on_reconnect = False
+        self._resume_needed = False  # reconnected: commands wait for an explicit engage
         self._backoff = config.reconnect_backoff_initial
         self._next_connect = 0.0
         self.device: HelloReply | None = None  #: HELLO_REPLY of the current device
@@ -546,6 +549,7 @@ class DeviceDriver:
         self._handshake_started = now
         self._last_rx = now
         self._handshake_error = ""
+        self._echoes = 0
         self._write(b"\x00", now)
         self._send_hello(now)
 
@@ -650,8 +654,13 @@ class DeviceDriver:
             self._on_nack(msg, mono)
         elif isinstance(msg, HelloReply):
             self._on_hello_reply(msg, mono, frame.version)
+        elif msg.TYPE < 0x80:
+            # A host-to-device type: the port echoes what this driver sent (loop://). A device
+            # never sends these; during the handshake they make its failure message say why.
+            self.counters.echoed_frames += 1
+            self._echoes += 1
         else:
-            self.counters.unexpected_frames += 1  # a host-to-device type (e.g. loop://)
+            self.counters.unexpected_frames += 1
 
     def _device_time(self, timestamp_us: int) -> float:
         restarts = self._unwrapper.restarts
@@ -709,6 +718,7 @@ class DeviceDriver:
         if self._had_session:
             self.counters.reconnects += 1
             self._park_on_reconnect = True
+            self._resume_needed = True
             self._cause = "reconnected: engage to resume"
             logger.warning("driver: reconnected to %s; motion resumes only after an engage",
                            self.config.url)
@@ -797,7 +807,13 @@ class DeviceDriver:
                 self._connect(now)
             return
         if self._phase in ("hello", "configure") and now - self._handshake_started > cfg.handshake_timeout:
-            self._handshake_failed(f"no answer within {cfg.handshake_timeout} s", now)
+            if self._phase == "hello" and self._echoes:
+                self._handshake_failed(
+                    f"no device answered within {cfg.handshake_timeout} s, but the port sent back "
+                    f"{self._echoes} of the driver's own frames: it is a loopback (loop://, a "
+                    f"loopback plug, an echoing line), not a device", now)
+            else:
+                self._handshake_failed(f"no answer within {cfg.handshake_timeout} s", now)
             return
         if self._phase == "hello" and now - self._last_hello >= cfg.hello_interval:
             self._send_hello(now)
@@ -868,6 +884,7 @@ class DeviceDriver:
         home = tuple(int(round(x * 1e6)) for x in self.home_lengths)
         self._request(Engage(speed_um_per_s=speed, home_lengths_um=home))
         self._park_on_reconnect = False
+        self._resume_needed = False
         self._cause = "engage requested"
         return True, "engaging"
 
@@ -899,6 +916,10 @@ class DeviceDriver:
         if self._phase != "ready" or self._status.state != DeviceState.ENGAGED:
             c.commands_rejected_state += 1
             return CommandResult(False, f"not engaged ({self._status.state.name})")
+        if self._resume_needed:
+            # Found ENGAGED after a reconnection: parked by the driver, whatever STATUS says yet.
+            c.commands_rejected_state += 1
+            return CommandResult(False, "reconnected: engage to resume")
         act = self.design.actuator
         clamped_stroke = clamped_speed = clamped_force = False
         if mode == CommandMode.LENGTH:

@@ -1,6 +1,8 @@
-"""A byte-corrupting relay between a host and a device, for link tests.
+"""Relays between a host and a device port: byte corruption for link tests, TCP.
 
-:class:`CorruptingRelay` opens the device's port like a host would, offers a
+:class:`SocketBridge` serves a device port (e.g. the virtual device's pty)
+on a TCP socket, so the host opens it as ``socket://host:port`` (as with a
+serial-to-network server such as ser2net). :class:`CorruptingRelay` opens the device's port like a host would, offers a
 new pseudo-terminal (optionally symlinked) to the real host, and copies bytes
 both ways. When armed it flips one random bit in a bounded number of bytes
 per direction, at least ``spacing`` bytes apart, so that each flip damages a
@@ -15,6 +17,7 @@ from __future__ import annotations
 import logging
 import os
 import select
+import socket
 import threading
 import tty
 from dataclasses import dataclass, field
@@ -167,9 +170,122 @@ class CorruptingRelay:
         self.close()
 
 
+class SocketBridge:
+    """Serve the device port ``device_path`` on a TCP socket, one host connection at a time.
+
+    Bytes from the host connection go to the device port unchanged and back.
+    While no host is connected, what the device sends is read and dropped
+    (a UART with nobody listening). A host that disconnects may connect
+    again.
+
+    Parameters
+    ----------
+    device_path : str
+        The device's port (e.g. the virtual device's pty or its symlink).
+    host : str
+        Address to listen on (default loopback only).
+    port : int
+        TCP port; 0 takes a free one (see :attr:`port`).
+
+    Attributes
+    ----------
+    connections : int
+        Host connections accepted so far.
+    bytes_to_host, bytes_to_device : int
+    """
+
+    def __init__(self, device_path: str, host: str = "127.0.0.1", port: int = 0) -> None:
+        self._device = os.open(device_path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        tty.setraw(self._device)
+        self._server = socket.create_server((host, port))
+        self.host = host
+        self.port: int = self._server.getsockname()[1]
+        self.connections = 0
+        self.bytes_to_host = 0
+        self.bytes_to_device = 0
+        self._client: socket.socket | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="socket-bridge", daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        """What the host opens: ``socket://host:port``."""
+        return f"socket://{self.host}:{self.port}"
+
+    def disconnect(self) -> None:
+        """Drop the current host connection (a network failure); the next may connect."""
+        client, self._client = self._client, None
+        if client is not None:
+            client.close()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            client = self._client
+            sources: list[int | socket.socket] = [self._device, self._server]
+            if client is not None:
+                sources.append(client)
+            try:
+                ready, _, _ = select.select(sources, [], [], 0.05)
+            except (OSError, ValueError):  # the client was closed by disconnect()
+                continue
+            if self._server in ready:
+                new, _ = self._server.accept()
+                new.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                self.disconnect()  # one host at a time: the newest wins
+                self._client, client = new, new
+                self.connections += 1
+            if self._device in ready:
+                try:
+                    data = os.read(self._device, 4096)
+                except BlockingIOError:
+                    data = b""
+                except OSError as exc:
+                    logger.info("bridge: device side closed (%s)", exc)
+                    self.disconnect()
+                    return
+                if data and client is not None:
+                    try:
+                        client.sendall(data)
+                        self.bytes_to_host += len(data)
+                    except OSError:
+                        self.disconnect()
+            if client is not None and client in ready:
+                try:
+                    data = client.recv(4096)
+                except OSError:
+                    data = b""
+                if not data:
+                    if self._client is client:
+                        self.disconnect()
+                    continue
+                try:
+                    os.write(self._device, data)
+                    self.bytes_to_device += len(data)
+                except BlockingIOError:
+                    pass
+
+    def close(self) -> None:
+        """Stop serving; close the connection, the listening socket and the device port."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.disconnect()
+        self._server.close()
+        try:
+            os.close(self._device)
+        except OSError:
+            pass
+
+    def __enter__(self) -> SocketBridge:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def _copy(report: CorruptionReport) -> CorruptionReport:
     return CorruptionReport(report.bytes_copied, report.flips, report.budget,
                             set(report.damaged_frames), set(report.empty_frames), report.frame_index)
 
 
-__all__ = ["CorruptingRelay", "CorruptionReport"]
+__all__ = ["CorruptingRelay", "CorruptionReport", "SocketBridge"]
