@@ -1,7 +1,7 @@
 """``casestudy``: the seed's PID step cases through the running graph, beside the simulation.
 
     casestudy [--case heave|pitch|both] [--feedforward on|off|both] [--mode effort_in_driver]
-              [--design miniature] [--pid-params FILE] [--json] [--keep DIR]
+              [--design miniature] [--pid-params FILE] [--runs N] [--json] [--keep DIR]
 
 Each case runs the closed-loop graph (trajectory step -> ik, inverse_dynamics
 -> the length loop -> driver -> virtual device, every node its own process),
@@ -13,8 +13,11 @@ rate, forward kinematics offline), as the platform itself measures them, over
 the first second after the step; the largest excursion after that (what a
 stalled host causes on a shared machine) is reported on its own. The same case on the
 simulated plant (:func:`hexapod.casestudy.simulate_step`, same gains and
-feed-forward setting, 500 Hz, 1 ms delay) is printed beside it, so the two
-can be compared; ``hexapod report`` gives the simulation alone with plots.
+feed-forward setting, 500 Hz control, setpoints at the graph's 100 Hz, 1 ms
+delay), measured the same way from its ADC readings, is printed beside it, so
+the two can be compared; ``hexapod report`` gives the simulation alone, from
+the plant's true pose, with plots. ``--runs`` repeats each case and adds the
+median and range of the figures.
 """
 
 from __future__ import annotations
@@ -52,6 +55,8 @@ RESPONSE = 1.0
 TOPICS = ["/virtual_device/truth", "/platform/setpoint", "/legs/state",
           "/driver/state"]
 POSE_INDEX = {"z": 2, "pitch": 4}
+#: Hz, the trajectory node's rate in the cases (ik and inverse_dynamics follow it).
+SETPOINT_RATE = 100.0
 FAULT = 4  # hexapod_msgs/DriverState.FAULT
 
 
@@ -66,12 +71,12 @@ def _pose(msg: Any) -> np.ndarray:
 
 
 def run_case(design_name: str, case: str, feedforward: bool, mode: str, pid_params: str | None,
-             workdir: Path) -> Path:
+             workdir: Path, run: int = 0) -> Path:
     """Run one step case through the graph; returns the recording folder."""
     axis, size = CASES[case]
-    name = f"{case}_{'ff' if feedforward else 'noff'}"
+    name = f"{case}_{'ff' if feedforward else 'noff'}" + (f"_{run + 1}" if run else "")
     nodes = closed_loop(design_name, str(workdir / f"{name}.tty"), {
-        "signal": "step", "axis": axis, "amplitude": size, "start_time": STEP_AT, "rate": 100.0},
+        "signal": "step", "axis": axis, "amplitude": size, "start_time": STEP_AT, "rate": SETPOINT_RATE},
         pid_params, mode)
     for node in nodes:
         if node.name == "driver" and mode == "effort_in_driver":
@@ -88,6 +93,30 @@ def run_case(design_name: str, case: str, feedforward: bool, mode: str, pid_para
                 raise GraphError(f"{dead[0]} exited during the {name} run:\n{graph.tail(dead[0])}")
             time.sleep(0.2)
     return bag
+
+
+def step_figures(design: Any, case: str, t: np.ndarray, legs: np.ndarray, before: np.ndarray,
+                 after: np.ndarray) -> dict[str, Any]:
+    """Figures of a step from measured leg lengths, as the platform itself measures them.
+
+    ``t`` (s) counts from the step; ``legs`` (N, 6) m; ``before``/``after``: the reference
+    pose (x, y, z m, roll, pitch, yaw rad) before and after the step. The step figures cover
+    the first :data:`RESPONSE` s; the largest excursion after that is given apart.
+    """
+    j = POSE_INDEX[CASES[case][0]]
+    fk = forward_kinematics(design, legs)
+    pose = np.concatenate([fk.t_base, rpy_from_rotation(fk.R_base_platform)], axis=1)
+    response = t < RESPONSE
+    metrics = step_metrics(t[response], pose[response, j], float(before[j]), float(after[j]), 0.0)
+    reference = np.where((t >= 0.0)[:, None], after, before)
+    if case == "pitch":
+        unwanted = np.linalg.norm(pose[:, :3] - reference[:, :3], axis=1)
+    else:
+        unwanted = np.max(np.abs(pose[:, 3:] - reference[:, 3:]), axis=1)
+    later = ~response
+    disturbance = float(np.max(np.abs(pose[later, j] - after[j]))) if later.any() else math.nan
+    return {"pose": metrics.to_dict(), "cross_coupling": float(np.max(unwanted[response])),
+            "samples": int(t.size), "largest_excursion_after_response": disturbance}
 
 
 def graph_figures(bag: Path, case: str, design_name: str) -> dict[str, Any]:
@@ -107,41 +136,26 @@ def graph_figures(bag: Path, case: str, design_name: str) -> dict[str, Any]:
             states.append((_seconds(msg.header.stamp), msg.state, msg.reason))
     if len(legs) < 10 or len(sp) < 10:
         raise GraphError(f"{bag}: too few messages (legs/state {len(legs)}, setpoints {len(sp)})")
-    design = load_design(design_name)
-    fk = forward_kinematics(design, np.array(legs))
-    rpy = rpy_from_rotation(fk.R_base_platform)
-    t, pose = np.array(legs_t), np.concatenate([fk.t_base, rpy], axis=1)
-    ts, ref = np.array(sp_t), np.array(sp)
+    t, ts, ref = np.array(legs_t), np.array(sp_t), np.array(sp)
     moved = np.flatnonzero(np.abs(ref[:, j] - ref[0, j]) > 1e-9)
     if not moved.size:
         raise GraphError(f"{bag}: the setpoint never stepped")
     step_time = float(ts[moved[0]])
     keep = (t > step_time - 1.0) & (t < step_time + AFTER)
-    t, pose = t[keep] - step_time, pose[keep]
-    before, after = ref[0], ref[-1]
-    response = t < RESPONSE
-    metrics = step_metrics(t[response], pose[response, j], float(before[j]), float(after[j]), 0.0)
-    reference = np.where((t >= 0.0)[:, None], after, before)
-    if case == "pitch":
-        unwanted = np.linalg.norm(pose[:, :3] - reference[:, :3], axis=1)
-    else:
-        unwanted = np.max(np.abs(pose[:, 3:] - reference[:, 3:]), axis=1)
-    cross = float(np.max(unwanted[response]))
-    later = ~response
-    disturbance = float(np.max(np.abs(pose[later, j] - after[j]))) if later.any() else math.nan
+    figures = step_figures(load_design(design_name), case, t[keep] - step_time, np.array(legs)[keep],
+                           ref[0], ref[-1])
     # Faults within the measured window (the graph's shutdown afterwards is not part of the case).
-    faults = [reason for stamp, state, reason in states
-              if state == FAULT and step_time - 1.0 < stamp < step_time + AFTER]
-    return {"pose": metrics.to_dict(), "cross_coupling": cross, "samples": int(t.size), "faults": faults,
-            "largest_excursion_after_response": disturbance}
+    figures["faults"] = [reason for stamp, state, reason in states
+                         if state == FAULT and step_time - 1.0 < stamp < step_time + AFTER]
+    return figures
 
 
 def sim_figures(design: Any, case: str, gains: Any, feedforward: bool) -> dict[str, Any]:
-    step_time = 0.5
-    r = simulate_step(design, case, gains, feedforward=feedforward, duration=step_time + RESPONSE,
-                      step_time=step_time)
-    assert r.pose_metrics is not None
-    return {"pose": r.pose_metrics.to_dict(), "cross_coupling": r.cross_coupling}
+    """The same case on the simulated plant, measured as the graph's figures are."""
+    step_time = 1.0
+    r = simulate_step(design, case, gains, feedforward=feedforward, duration=step_time + AFTER,
+                      step_time=step_time, setpoint_rate=SETPOINT_RATE)
+    return step_figures(design, case, r.time - step_time, r.lengths, r.reference_pose[0], r.reference_pose[-1])
 
 
 def _row(label: str, fig: dict[str, Any], case: str) -> str:
@@ -152,6 +166,16 @@ def _row(label: str, fig: dict[str, Any], case: str) -> str:
     return (f"  {label:22} rise {m.rise_time * 1e3:7.1f} ms  overshoot {m.overshoot_percent:6.2f} %  settling "
             f"{m.settling_time * 1e3:7.1f} ms  steady-state error {m.steady_state_error * scale:+8.4f} {unit}  "
             f"cross-coupling {fig['cross_coupling'] * cc_scale:7.4f} {cc_unit}")
+
+
+def _spread(figures: list[dict[str, Any]], case: str) -> str:
+    """Median and range over runs of the overshoot and the cross-coupling."""
+    overshoot = np.array([f["pose"]["overshoot_percent"] for f in figures])
+    cc_unit, cc_scale = ("mm", 1e3) if case == "pitch" else ("deg", math.degrees(1.0))
+    cross = np.array([f["cross_coupling"] for f in figures]) * cc_scale
+    return (f"  graph over {len(figures)} runs: overshoot median {np.median(overshoot):.2f} % "
+            f"({overshoot.min():.2f}-{overshoot.max():.2f}), cross-coupling median {np.median(cross):.4f} {cc_unit} "
+            f"({cross.min():.4f}-{cross.max():.4f})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -165,11 +189,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--pid-params", default=None, help="gains file (default: the design's shipped gains)")
     parser.add_argument("--json", action="store_true", help="machine-readable JSON on stdout (SI units)")
     parser.add_argument("--keep", type=Path, default=None, help="keep the recordings and logs in this folder")
+    parser.add_argument("--runs", type=int, default=1,
+                        help="runs of each case through the graph; with more than one, the median and "
+                             "range of each figure are printed too")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.runs < 1:
+        parser.error(f"--runs must be at least 1, got {args.runs}")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     design = load_design(args.design)
     gains_path = gains_file(args.design, args.pid_params)
@@ -182,13 +212,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for case in cases:
             for ff in ffs:
-                if not args.json:
-                    print(f"running {case} step, feed-forward {'on' if ff else 'off'}, mode {args.mode} ...",
-                          flush=True)
-                bag = run_case(args.design, case, ff, args.mode, args.pid_params, workdir)
-                results.append({"case": case, "feedforward": ff, "mode": args.mode,
-                                "graph": graph_figures(bag, case, args.design), "simulation": sim_figures(design, case, gains, ff),
-                                "recording": str(bag)})
+                sim = sim_figures(design, case, gains, ff)
+                for run in range(args.runs):
+                    if not args.json:
+                        print(f"running {case} step, feed-forward {'on' if ff else 'off'}, mode {args.mode}"
+                              + (f", run {run + 1} of {args.runs}" if args.runs > 1 else "") + " ...", flush=True)
+                    bag = run_case(args.design, case, ff, args.mode, args.pid_params, workdir, run)
+                    results.append({"case": case, "feedforward": ff, "mode": args.mode, "run": run + 1,
+                                    "graph": graph_figures(bag, case, args.design), "simulation": sim,
+                                    "recording": str(bag)})
     except GraphError as exc:
         print(f"casestudy: error: {exc}", file=sys.stderr)
         return 1
@@ -202,16 +234,25 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({"design": design.name, "gains_file": str(gains_path), "results": results}, indent=2))
         return 0
     print(f"\ndesign {design.name!r}, gains {gains_path}")
-    for r in results:
-        print(f"{r['case']} step, feed-forward {'on' if r['feedforward'] else 'off'}:")
-        print(_row(f"graph ({r['mode']})", r["graph"], r["case"]))
-        print(_row("simulated plant", r["simulation"], r["case"]))
-        unit, scale = ("mm", 1e3) if CASES[r["case"]][0] == "z" else ("deg", math.degrees(1.0))
-        print(f"  graph, {RESPONSE:g} to {AFTER:g} s after the step: largest excursion from the target "
-              f"{r['graph']['largest_excursion_after_response'] * scale:.3f} {unit} (events the simulation "
-              "does not have; docs/tuning.md)")
-        if r["graph"]["faults"]:
-            print(f"  faults during the run: {r['graph']['faults']}")
+    for case in cases:
+        for ff in ffs:
+            runs = [r for r in results if r["case"] == case and r["feedforward"] == ff]
+            print(f"{case} step, feed-forward {'on' if ff else 'off'}:")
+            for r in runs:
+                label = f"graph ({r['mode']})" + (f" {r['run']}" if len(runs) > 1 else "")
+                print(_row(label, r["graph"], case))
+            print(_row("simulated plant", runs[0]["simulation"], case))
+            if len(runs) > 1:
+                print(_spread([r["graph"] for r in runs], case))
+            unit, scale = ("mm", 1e3) if CASES[case][0] == "z" else ("deg", math.degrees(1.0))
+            later = [r["graph"]["largest_excursion_after_response"] * scale for r in runs]
+            print(f"  graph, {RESPONSE:g} to {AFTER:g} s after the step: largest excursion from the target "
+                  f"{max(later):.3f} {unit} (the simulation: "
+                  f"{runs[0]['simulation']['largest_excursion_after_response'] * scale:.3f} {unit}; "
+                  "docs/tuning.md)")
+            for r in runs:
+                if r["graph"]["faults"]:
+                    print(f"  faults during run {r['run']}: {r['graph']['faults']}")
     if args.keep is not None:
         print(f"recordings and logs in {workdir}")
     return 0

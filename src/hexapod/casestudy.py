@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -138,6 +138,8 @@ def simulate_step(
     limit_leg_motion: bool = True,
     setpoint_rate: float | None = None,
     feedforward_path: str = "limited",
+    stalls: Sequence[tuple[float, float]] = (),
+    effort_timeout: float | None = None,
 ) -> StepResponse:
     """Run one step case in closed loop on the virtual device's plant and compute its figures.
 
@@ -172,6 +174,16 @@ def simulate_step(
         :func:`hexapod.kinematics.platform_motion_from_legs`), or the
         reference pose itself (for the ideal step: the static forces of the
         end pose from the step on, while the legs are still on their way).
+    stalls : sequence of (start, duration), s
+        Times the host is held back (by the operating system, on a busy
+        machine): the samples taken meanwhile are answered in a burst at its
+        end, as the driver's reader thread does, each with the setpoint of
+        that moment. See :func:`host_stalls`.
+    effort_timeout : float, s, optional
+        The device stops its outputs (HOLD: the lead screws hold the legs)
+        when no EFFORT command arrived for this long, and drives again with
+        the next (see docs/protocol.md). Default: three control periods, as
+        the firmware's; 0: never.
     """
     from hexapod.device.mujoco_plant import MujocoPlant  # optional dependency (mujoco)
     from hexapod.device.plant import DriveMode
@@ -229,6 +241,20 @@ def simulate_step(
     rng = np.random.default_rng(seed)
     command = static.copy()
     pending: deque[tuple[int, FloatArray]] = deque()
+    # Plant step at which each sample is answered: its own, or the end of a stall it falls in.
+    answered = np.arange(n) * period_steps
+    for start, length in stalls:
+        if not (length >= 0 and math.isfinite(start) and math.isfinite(length)):
+            raise ValueError(f"stall ({start!r}, {length!r}): start and duration (>= 0) in s")
+        first, end = int(math.ceil(start / ts - 1e-9)), int(math.floor((start + length) / ts + 1e-9))
+        held = (answered >= first) & (answered < end)
+        answered[held] = end
+    answered = np.maximum.accumulate(answered)
+    timeout = 3 * dt if effort_timeout is None else float(effort_timeout)
+    if not timeout >= 0:
+        raise ValueError(f"effort_timeout must be >= 0 s, got {effort_timeout!r}")
+    timeout_steps = math.inf if timeout == 0 else int(round(timeout / ts))
+    last_arrival = 0
 
     measured = np.empty((n, 6))
     true = np.empty((n, 6))
@@ -241,16 +267,21 @@ def simulate_step(
         else:
             counts = np.round((L - low) / quantum + adc_noise * rng.standard_normal(6))
             y = low + np.clip(counts, 0, 2**adc_bits - 1) * quantum
-        out = pid.update(dt, setpoint_L[k], y, setpoint_Ldot[k], ff_forces[k] if feedforward else None)
+        now = min(int(answered[k] // period_steps), n - 1)  # the setpoint when the sample is answered
+        out = pid.update(dt, setpoint_L[now], y, setpoint_Ldot[now], ff_forces[now] if feedforward else None)
         measured[k], true[k], forces[k] = y, L, out.output
         pose[k, :3], pose[k, 3:] = state.t_base, rpy_from_rotation(state.R_base_platform)
-        # The command takes effect delay_steps plant steps after its sample (possibly
-        # after later samples were taken: a delay longer than the period).
-        pending.append((k * period_steps + delay_steps, out.output))
+        # The command takes effect delay_steps plant steps after its sample is answered
+        # (possibly after later samples were taken: a delay longer than the period).
+        pending.append((int(answered[k]) + delay_steps, out.output))
         for j in range(k * period_steps, (k + 1) * period_steps):
             while pending and pending[0][0] <= j:
                 command = pending.popleft()[1]
-            state = plant.step(ts, DriveMode.FORCE, command)
+                last_arrival = j
+            if j - last_arrival > timeout_steps:
+                state = plant.step(ts, DriveMode.HOLD)
+            else:
+                state = plant.step(ts, DriveMode.FORCE, command)
 
     reference_pose = np.concatenate([ref.t_base, ref.offsets[:, 3:]], axis=1)
     response = StepResponse(case, gains, feedforward, time, kin.L, setpoint_L, measured, true, forces,
@@ -265,6 +296,26 @@ def simulate_step(
     else:
         response.cross_coupling = float(np.max(np.abs(pose[:, 3:] - reference_pose[:, 3:])))
     return response
+
+
+def host_stalls(duration: float, rate: float, shortest: float, longest: float,
+                seed: int = 0) -> list[tuple[float, float]]:
+    """Random host stalls for :func:`simulate_step`: ``(start, duration)`` pairs, s.
+
+    Starts as a Poisson process of ``rate`` (1/s) over ``duration`` s, each
+    held for a time drawn uniformly from [``shortest``, ``longest``] s: the
+    10-40 ms a busy 2-core machine holds a process back now and then.
+    """
+    if not (duration >= 0 and rate >= 0 and 0 <= shortest <= longest):
+        raise ValueError("host_stalls: duration, rate >= 0 and 0 <= shortest <= longest")
+    rng = np.random.default_rng(seed)
+    stalls, t = [], 0.0
+    while rate > 0:
+        t += rng.exponential(1.0 / rate)
+        if t >= duration:
+            break
+        stalls.append((t, float(rng.uniform(shortest, longest))))
+    return stalls
 
 
 def tune_gains(

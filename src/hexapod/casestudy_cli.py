@@ -21,6 +21,7 @@ import numpy as np
 import yaml
 
 from hexapod.control import GainError, PidGains
+from hexapod.errors import HexapodError
 from hexapod.design import Design, load_design
 from hexapod.errors import HexapodError
 
@@ -182,17 +183,24 @@ def _summary_rows(responses: dict[tuple[str, bool], Any]) -> list[list[str]]:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from hexapod.casestudy import CASES, simulate_step
+    from hexapod.casestudy import CASES, host_stalls, simulate_step
     from hexapod.cli import _table, _to_json
 
     design = load_design(args.design)
     gains, origin = _gains(args, design)
     cases = list(CASES) if args.case == "all" else [args.case]
+    stalls: list[tuple[float, float]] = []
+    if args.stalls is not None:
+        rate, shortest, longest = args.stalls
+        try:
+            stalls = host_stalls(args.duration, rate, shortest * 1e-3, longest * 1e-3, seed=args.seed)
+        except ValueError as exc:
+            raise HexapodError(f"--stalls: {exc}") from None
     responses = {}
     for case in cases:
         for ff in (True, False):
             responses[(case, ff)] = simulate_step(design, case, gains, feedforward=ff, duration=args.duration,
-                                                  control_rate=args.rate)
+                                                  control_rate=args.rate, stalls=stalls)
     out = Path(args.out or f"report-{design.name}")
     out.mkdir(parents=True, exist_ok=True)
     plots = [] if args.no_plots else _plots(responses, out)
@@ -201,6 +209,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         "gains_from": origin,
         "plant": "MuJoCo closed chain, force actuators clamped at the design's max_force, 10-bit length ADC",
         "control_rate_hz": args.rate,
+        "host_stalls": [{"start_s": a, "duration_s": b} for a, b in stalls],
         "results": [r.to_dict() for r in responses.values()],
         "plots": [str(p) for p in plots],
     }
@@ -209,6 +218,9 @@ def cmd_report(args: argparse.Namespace) -> int:
         print(_to_json(data))
         return 0
     print(f"design {design.name}: PID step cases on the simulated hexapod ({args.rate:g} Hz control)")
+    if stalls:
+        print(f"host stalls: {len(stalls)} in {args.duration:g} s, "
+              + ", ".join(f"{a:.3f} s +{b * 1e3:.0f} ms" for a, b in stalls))
     print(f"gains: kp {gains.kp:.0f} N/m, ki {gains.ki:.0f} N/(m s), kd {gains.kd:.1f} N s/m, "
           f"limit {gains.output_limit:g} N (from {origin})")
     print("cases: heave step -10 mm in z; pitch step +10 deg about y (frame base); "
@@ -273,6 +285,11 @@ def add_commands(add: Callable[..., argparse.ArgumentParser]) -> None:
             p.add_argument("--rate", type=float, default=500.0, help="control rate, Hz (default 500)")
             p.add_argument("--out", metavar="DIR", help="output folder (default report-DESIGN)")
             p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+            p.add_argument("--stalls", nargs=3, type=float, metavar=("RATE", "SHORTEST", "LONGEST"),
+                           help="random host stalls: RATE per second, each SHORTEST to LONGEST ms long "
+                                "(the host answers the samples of a stall in a burst at its end; the "
+                                "device holds its legs after three periods without a command)")
+            p.add_argument("--seed", type=int, default=0, help="seed of the stalls (default 0)")
         else:
             p.add_argument("--out", metavar="FILE", help="write the gains as a pid parameter file")
             p.add_argument("--max-overshoot", type=float, default=5.0, help="percent (default 5)")

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hexapod.casestudy import CASES, simulate_step, step_metrics
+from hexapod.casestudy import CASES, host_stalls, simulate_step, step_metrics
 from hexapod.casestudy_cli import read_gains_file, write_gains_file
 from hexapod.control import PidGains
 from hexapod.design import load_design
@@ -131,6 +131,21 @@ def test_report_command_prints_json_and_writes_plots(tmp_path) -> None:
     assert bad.returncode == 2 and "does not exist" in bad.stderr and "Traceback" not in bad.stderr
 
 
+def test_report_command_with_host_stalls(tmp_path) -> None:
+    cmd = [sys.executable, "-m", "hexapod.cli", "report", "miniature", "--gains", str(SHIPPED), "--case", "pitch",
+           "--duration", "1.5", "--out", str(tmp_path), "--no-plots", "--json", "--stalls", "4", "20", "40"]
+    proc = subprocess.run(cmd + ["--seed", "2"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    stalls = data["host_stalls"]
+    assert stalls and all(0.020 <= s["duration_s"] <= 0.040 for s in stalls)
+    clean = subprocess.run(cmd[:-4], capture_output=True, text=True, timeout=120)
+    assert json.loads(clean.stdout)["host_stalls"] == []
+    assert json.loads(clean.stdout)["results"] != data["results"]
+    bad = subprocess.run(cmd[:-3] + ["4", "40", "20"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--stalls" in bad.stderr and "Traceback" not in bad.stderr
+
+
 def test_setpoints_held_at_the_graph_rate_and_delays_beyond_one_period() -> None:
     design = load_design("miniature")
     gains = PidGains(output_limit=design.actuator.max_force, integral_limit=design.actuator.max_force)
@@ -150,3 +165,43 @@ def test_setpoints_held_at_the_graph_rate_and_delays_beyond_one_period() -> None
         simulate_step(design, "heave", gains, duration=0.1, setpoint_rate=300.0)
     with pytest.raises(ValueError, match="multiples"):
         simulate_step(design, "heave", gains, duration=0.1, delay=0.0015)
+
+
+def test_a_host_stall_holds_the_legs_after_the_effort_timeout(shipped) -> None:
+    """A 30 ms host stall during the pitch step: the device holds the legs (lead screws) once no
+    EFFORT command came for three control periods; without that timeout the stale force drives on."""
+    design, gains = shipped
+    stall = [(0.60, 0.030)]
+    held = simulate_step(design, "pitch", gains, duration=1.0, stalls=stall)
+    driven = simulate_step(design, "pitch", gains, duration=1.0, stalls=stall, effort_timeout=0.0)
+    clean = simulate_step(design, "pitch", gains, duration=1.0)
+    dt = held.time[1] - held.time[0]
+    # From the timeout (6 ms) plus the plant's settling into the hold to the stall's end.
+    inside = (held.time > 0.60 + 0.012) & (held.time < 0.63)
+    assert inside.sum() >= 5
+    speed_held = np.abs(np.diff(held.true_lengths[inside], axis=0)).max() / dt
+    speed_driven = np.abs(np.diff(driven.true_lengths[inside], axis=0)).max() / dt
+    speed_clean = np.abs(np.diff(clean.true_lengths[inside], axis=0)).max() / dt
+    assert speed_clean > 0.02  # m/s: the legs are on their way at about 32 mm/s
+    assert speed_held < 0.1 * speed_clean
+    assert speed_driven > 0.5 * speed_clean
+    # The stall delays the step; it still ends on the target.
+    for r in (held, driven):
+        assert np.abs(r.true_lengths[-25:] - r.reference_lengths[-25:]).max() < 1e-3
+    with pytest.raises(ValueError, match="stall"):
+        simulate_step(design, "pitch", gains, duration=0.1, stalls=[(0.05, -0.01)])
+    with pytest.raises(ValueError, match="effort_timeout"):
+        simulate_step(design, "pitch", gains, duration=0.1, effort_timeout=-1.0)
+
+
+def test_host_stalls_are_a_seeded_poisson_process_within_bounds() -> None:
+    stalls = host_stalls(100.0, 4.0, 0.01, 0.04, seed=3)
+    assert stalls == host_stalls(100.0, 4.0, 0.01, 0.04, seed=3)
+    starts = np.array([s for s, _ in stalls])
+    lengths = np.array([d for _, d in stalls])
+    assert np.all(np.diff(starts) > 0) and 0 < starts[0] and starts[-1] < 100.0
+    assert np.all((lengths >= 0.01) & (lengths <= 0.04))
+    assert len(stalls) == pytest.approx(400, abs=4 * 20)  # Poisson: 400 +- 4 sigma
+    assert host_stalls(10.0, 0.0, 0.01, 0.02) == []
+    with pytest.raises(ValueError):
+        host_stalls(10.0, 1.0, 0.03, 0.02)
