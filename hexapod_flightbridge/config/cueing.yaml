@@ -11,7 +11,7 @@ cueing:
     frame_id: base
     start_neutral: true           # start at home, fade in once flight/state arrives
     max_catch_up: 0.25            # s of missed steps run at once after a late timer
-    diagnostics_period: 1.0       # s
+    diagnostics_period: 1.0       # s of wall-clock time (also with use_sim_time)
     # washout:
     #   air:
     #     tilt:

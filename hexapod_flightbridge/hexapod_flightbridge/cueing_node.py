@@ -24,7 +24,8 @@ washes out to home over ``neutral.time``, and engages again when fresh input
 arrives. Services (std_srvs/Trigger): ``cueing/neutral`` washes out to home
 and stays there, ``cueing/resume`` engages again. ``diagnostics`` report the
 state, the fraction of time the workspace limiter was active and the input
-latency.
+latency, every ``diagnostics_period`` of wall-clock time (also while the
+simulation clock stands still).
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from hexapod_ros.main import run_node
 from hexapod_ros.params import declare_design
 from hexapod_ros.qos import STREAM_QOS
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
@@ -72,7 +74,7 @@ class CueingNode(Node):
         p("max_catch_up", 0.25, describe(
             "Longest backlog of missed steps run at once after a late timer, s (older ones are skipped)",
             0.0, 10.0))
-        p("diagnostics_period", 1.0, describe("Period of the diagnostics status, s", 0.05, 60.0))
+        p("diagnostics_period", 1.0, describe("Period of the diagnostics status, s of wall-clock time", 0.05, 60.0))
         g = self.get_parameter
         self.rate: float = g("rate").value
         self.dt_ns = int(round(_NS / self.rate))
@@ -103,6 +105,11 @@ class CueingNode(Node):
         self.create_service(Trigger, "cueing/resume", self.on_resume)
         self.add_on_set_parameters_callback(self.on_parameters)
         self.diagnostics = DiagnosticsPublisher(self, "motion cueing", self.report, g("diagnostics_period").value)
+        # The status follows the wall clock, not the node's: on use_sim_time a simulation that has
+        # not started, is paused or has ended must not silence the diagnostics.
+        self.destroy_timer(self.diagnostics.timer)
+        self.diagnostics.timer = self.create_timer(g("diagnostics_period").value, self.diagnostics.publish,
+                                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.timer = self.create_timer(1.0 / self.rate, self.on_tick)
         self.get_logger().info(
             f"design {self.design.name!r}, washout {self.params.name!r} at {self.rate:g} Hz: "

@@ -114,8 +114,30 @@ class Flight:
         self.tx.close()
 
 
-def check_consistent_and_reachable(track: Track, dt: float) -> None:
-    """Setpoints in the workspace, stamped every step, with positions that integrate the velocities."""
+def cueing_counters(ros, diags: list[DiagnosticArray], setpoints: list[PlatformState]) -> tuple[int, dict[str, str]]:
+    """Wait for a cueing status whose step count covers every setpoint received so far.
+
+    Returns the number of setpoints it covers and its values (the node's counters since start).
+    """
+    def covering() -> bool:
+        _, values = latest_status(diags, "cueing")
+        return "steps" in values and int(values["steps"]) >= len(setpoints)
+
+    assert ros.spin_until(covering, 10.0), latest_status(diags, "cueing")
+    _, values = latest_status(diags, "cueing")
+    return min(len(setpoints), int(values["steps"])), values
+
+
+def check_consistent_and_reachable(track: Track, dt: float, counters: dict[str, str]) -> None:
+    """Setpoints in the workspace, stamped every step, with positions that integrate the velocities.
+
+    The node never publishes an unreachable pose (it holds the last reachable one instead), so
+    reachability of the setpoints alone cannot fail: ``counters``, a cueing status covering the
+    track, must show that no step was unreachable and that the workspace limiter never had to clamp.
+    """
+    assert int(counters["steps"]) >= track.t.size, counters
+    assert counters["unreachable_outputs"] == "0", counters
+    assert counters["hard_limited_steps"] == "0", counters
     assert bool(np.all(is_reachable(DESIGN, track.p, track.R)))
     steps = np.diff(track.t)
     assert np.allclose(steps[steps < 1.5 * dt], dt, atol=1e-6)
@@ -155,6 +177,7 @@ def test_sustained_acceleration_tilts_at_a_limited_rate_and_stale_input_washes_o
         assert status is not None and status.level == DiagnosticStatus.OK, (status, cueing.output)
         flight.fly(NEUTRAL_TIME + STALE_TIMEOUT + 1.5, send=False)  # the simulator stops
         status, values = latest_status(diags, "cueing")
+        n_covered, counters = cueing_counters(ros, diags, setpoints)
         flight.close()
         assert cueing.proc.poll() is None and bridge.proc.poll() is None
     air = WASHOUT["air"]
@@ -170,8 +193,8 @@ def test_sustained_acceleration_tilts_at_a_limited_rate_and_stale_input_washes_o
     assert np.abs(engaged.w[:, 1]).max() <= rate_limit * (1 + 1e-6)
     assert np.abs(engaged.w[:, 1]).max() > 0.9 * rate_limit  # the swing is rate limited
     # stale input: back to home, smoothly, within stale timeout + neutral time
-    track = Track(setpoints)
-    check_consistent_and_reachable(track, 1.0 / RATE)
+    track = Track(setpoints[:n_covered])
+    check_consistent_and_reachable(track, 1.0 / RATE, counters)
     after = track.t > engaged.t[-1] + STALE_TIMEOUT + NEUTRAL_TIME + 0.5
     assert after.sum() > 0.5 * RATE
     assert track.excursion()[after].max() < 1e-9
@@ -198,7 +221,9 @@ def _trigger(ros, client) -> Trigger.Response:
 @pytest.mark.timeout(120)
 def test_neutral_and_resume_services_and_washout_retuning_only_in_neutral(ros) -> None:
     setpoints: list[PlatformState] = []
+    diags: list[DiagnosticArray] = []
     ros.node.create_subscription(PlatformState, "platform/setpoint", setpoints.append, STREAM_QOS)
+    ros.node.create_subscription(DiagnosticArray, "diagnostics", diags.append, 50)
     neutral = ros.node.create_client(Trigger, "cueing/neutral")
     resume = ros.node.create_client(Trigger, "cueing/resume")
     params = ros.node.create_client(SetParameters, "cueing/set_parameters")
@@ -237,7 +262,8 @@ def test_neutral_and_resume_services_and_washout_retuning_only_in_neutral(ros) -
         assert swing.pitch[-1] > math.radians(1.0)
         assert np.abs(swing.w[:, 1]).max() <= math.radians(2.0) * (1 + 1e-6)
         assert np.abs(swing.w[:, 1]).max() > 0.9 * math.radians(2.0)
-        check_consistent_and_reachable(Track(setpoints), 1.0 / RATE)
+        n_covered, counters = cueing_counters(ros, diags, setpoints)
+        check_consistent_and_reachable(Track(setpoints[:n_covered]), 1.0 / RATE, counters)
         assert cueing.proc.poll() is None
 
 

@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from hexapod_msgs.msg import AircraftState, PlatformState
 from rosutil import node_process
 
@@ -39,6 +40,15 @@ def vec(v) -> np.ndarray:
 
 def stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def cueing_status(diags: list[DiagnosticArray]) -> tuple[DiagnosticStatus | None, dict[str, str]]:
+    """The latest status of the cueing node and its key/values."""
+    for d in reversed(diags):
+        for st in d.status:
+            if st.name.startswith("cueing"):
+                return st, {kv.key: kv.value for kv in st.values}
+    return None, {}
 
 
 def free_udp_port() -> int:
@@ -79,21 +89,33 @@ def test_circuit_faster_than_real_time_with_clock_and_cueing_stays_in_the_worksp
     """Take-off roll, climb, level-off and a coordinated turn, 5x real time on /clock."""
     states: list[AircraftState] = []
     setpoints: list[PlatformState] = []
+    diags: list[DiagnosticArray] = []
     ros.node.create_subscription(AircraftState, "flight/state", states.append, OBSERVER_QOS)
     ros.node.create_subscription(PlatformState, "platform/setpoint", setpoints.append, OBSERVER_QOS)
+    ros.node.create_subscription(DiagnosticArray, "diagnostics", diags.append, 50)
     rate, duration = 60.0, 100.0
     bridge_params = {"source": "jsbsim", "jsbsim.manoeuvre": "circuit", "jsbsim.rate": rate,
                      "jsbsim.time_scale": 5.0, "jsbsim.publish_clock": True, "jsbsim.duration": duration,
                      "jsbsim.wait_for_subscribers": 2}  # the cueing node and this harness
-    cueing_params = {"design": "miniature", "use_sim_time": True, "rate": 60.0}
+    cueing_params = {"design": "miniature", "use_sim_time": True, "rate": 60.0, "diagnostics_period": 0.2}
     with node_process("hexapod_flightbridge", "cueing", params=cueing_params) as cueing:
         assert ros.spin_until(lambda: ros.node.count_subscribers("flight/state") > 1, 20.0), cueing.output
         assert ros.spin_until(lambda: len(setpoints) > 0 or ros.node.count_publishers("platform/setpoint") > 0,
                               20.0)
+        # no /clock yet: the cueing node says so (its status runs on the wall clock)
+        assert ros.spin_until(lambda: cueing_status(diags)[0] is not None, 20.0), cueing.output
+        waiting, _ = cueing_status(diags)
+        assert waiting.level == DiagnosticStatus.WARN and "not started" in waiting.message
         with node_process("hexapod_flightbridge", "bridge", params=bridge_params) as bridge:
             ros.spin_until(lambda: bridge.proc.poll() is not None, 60.0)
             assert bridge.proc.poll() == 0, bridge.output  # ends by itself at the duration
             ros.spin_until(lambda: False, 0.5)
+        # A status after the last setpoint: its counters cover every step of the run. The published
+        # poses are reachable by construction (the node holds the last reachable pose instead of an
+        # unreachable one), so what the library did is read from the node's counters.
+        n_diags = len(diags)
+        assert ros.spin_until(lambda: len(diags) > n_diags + 1, 5.0)
+        final, counters = cueing_status(diags)
         assert cueing.proc.poll() is None
     assert "duration 100 s reached" in bridge.output
     # the stamps are the simulation time (/clock): whole steps of 1/60 s, to the nanosecond; the
@@ -141,6 +163,11 @@ def test_circuit_faster_than_real_time_with_clock_and_cueing_stays_in_the_worksp
     R = np.array([rotation_from_quaternion(s.pose.orientation.x, s.pose.orientation.y, s.pose.orientation.z,
                                            s.pose.orientation.w) for s in setpoints])
     assert bool(np.all(is_reachable(design, p, R)))
+    assert int(counters["steps"]) >= len(setpoints), counters
+    assert counters["unreachable_outputs"] == "0", counters  # no setpoint was a held pose
+    assert counters["hard_limited_steps"] == "0", counters  # the workspace limiter never had to clamp
+    assert counters["rejected_non_finite"] == "0" and int(counters["inputs"]) >= 0.8 * len(states), counters
+    assert final.level == DiagnosticStatus.OK, (final, counters)
     tilt = np.degrees(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0)))
     assert tilt.max() > 1.0  # the take-off acceleration is cued by tilt
     sp_t = np.array([stamp_ns(s) for s in setpoints]) * 1e-9
