@@ -1,7 +1,7 @@
 """``casestudy``: the seed's PID step cases through the running graph, beside the simulation.
 
     casestudy [--case heave|pitch|both] [--feedforward on|off|both] [--mode effort_in_driver]
-              [--design miniature] [--pid-params FILE] [--runs N] [--json] [--keep DIR]
+              [--design miniature] [--pid-params FILE] [--runs N] [--plots DIR] [--json] [--keep DIR]
 
 Each case runs the closed-loop graph (trajectory step -> ik, inverse_dynamics
 -> the length loop -> driver -> virtual device, every node its own process),
@@ -96,12 +96,14 @@ def run_case(design_name: str, case: str, feedforward: bool, mode: str, pid_para
 
 
 def step_figures(design: Any, case: str, t: np.ndarray, legs: np.ndarray, before: np.ndarray,
-                 after: np.ndarray) -> dict[str, Any]:
+                 after: np.ndarray, series: list[tuple[np.ndarray, ...]] | None = None
+                 ) -> dict[str, Any]:
     """Figures of a step from measured leg lengths, as the platform itself measures them.
 
     ``t`` (s) counts from the step; ``legs`` (N, 6) m; ``before``/``after``: the reference
     pose (x, y, z m, roll, pitch, yaw rad) before and after the step. The step figures cover
-    the first :data:`RESPONSE` s; the largest excursion after that is given apart.
+    the first :data:`RESPONSE` s; the largest excursion after that is given apart. With
+    ``series``, ``(t, pose, reference)`` is appended to it (for the plots).
     """
     j = POSE_INDEX[CASES[case][0]]
     fk = forward_kinematics(design, legs)
@@ -109,6 +111,8 @@ def step_figures(design: Any, case: str, t: np.ndarray, legs: np.ndarray, before
     response = t < RESPONSE
     metrics = step_metrics(t[response], pose[response, j], float(before[j]), float(after[j]), 0.0)
     reference = np.where((t >= 0.0)[:, None], after, before)
+    if series is not None:
+        series.append((t, pose, reference))
     if case == "pitch":
         unwanted = np.linalg.norm(pose[:, :3] - reference[:, :3], axis=1)
     else:
@@ -119,7 +123,8 @@ def step_figures(design: Any, case: str, t: np.ndarray, legs: np.ndarray, before
             "samples": int(t.size), "largest_excursion_after_response": disturbance}
 
 
-def graph_figures(bag: Path, case: str, design_name: str) -> dict[str, Any]:
+def graph_figures(bag: Path, case: str, design_name: str,
+                  series: list[tuple[np.ndarray, ...]] | None = None) -> dict[str, Any]:
     """Step figures of a recorded case from its measured leg lengths."""
     axis, _ = CASES[case]
     j = POSE_INDEX[axis]
@@ -143,19 +148,52 @@ def graph_figures(bag: Path, case: str, design_name: str) -> dict[str, Any]:
     step_time = float(ts[moved[0]])
     keep = (t > step_time - 1.0) & (t < step_time + AFTER)
     figures = step_figures(load_design(design_name), case, t[keep] - step_time, np.array(legs)[keep],
-                           ref[0], ref[-1])
+                           ref[0], ref[-1], series)
     # Faults within the measured window (the graph's shutdown afterwards is not part of the case).
     figures["faults"] = [reason for stamp, state, reason in states
                          if state == FAULT and step_time - 1.0 < stamp < step_time + AFTER]
     return figures
 
 
-def sim_figures(design: Any, case: str, gains: Any, feedforward: bool) -> dict[str, Any]:
+def sim_figures(design: Any, case: str, gains: Any, feedforward: bool,
+                series: list[tuple[np.ndarray, ...]] | None = None) -> dict[str, Any]:
     """The same case on the simulated plant, measured as the graph's figures are."""
     step_time = 1.0
     r = simulate_step(design, case, gains, feedforward=feedforward, duration=step_time + AFTER,
                       step_time=step_time, setpoint_rate=SETPOINT_RATE)
-    return step_figures(design, case, r.time - step_time, r.lengths, r.reference_pose[0], r.reference_pose[-1])
+    return step_figures(design, case, r.time - step_time, r.lengths, r.reference_pose[0], r.reference_pose[-1],
+                        series)
+
+
+def plot_case(path: Path, case: str, feedforward: bool, graph: list[tuple[np.ndarray, ...]],
+              sim: tuple[np.ndarray, ...]) -> None:
+    """The platform pose of the graph's runs and of the simulation, from measured leg lengths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    labels = ["x (mm)", "y (mm)", "z (mm)", "roll (deg)", "pitch (deg)", "yaw (deg)"]
+    t_sim, pose_sim, ref = sim
+    for k, ax in enumerate(axes.ravel()):
+        scale = 1e3 if k < 3 else math.degrees(1.0)
+        ax.plot(t_sim, ref[:, k] * scale, "k--", lw=1, label="reference")
+        for n, (t, pose, _) in enumerate(graph):
+            ax.plot(t, pose[:, k] * scale, "C0", lw=0.8, alpha=0.8, label="graph" if n == 0 else None)
+        ax.plot(t_sim, pose_sim[:, k] * scale, "C1", lw=1.2, label="simulated plant")
+        ax.axvspan(RESPONSE, AFTER, color="0.9", zorder=0)
+        ax.set_ylabel(labels[k])
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time from the step (s)")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"{case} step through the graph, feed-forward {'on' if feedforward else 'off'}: platform pose "
+                 f"from the measured leg lengths ({len(graph)} run{'s' if len(graph) > 1 else ''}; shaded: after "
+                 "the response window)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def _row(label: str, fig: dict[str, Any], case: str) -> str:
@@ -189,6 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--pid-params", default=None, help="gains file (default: the design's shipped gains)")
     parser.add_argument("--json", action="store_true", help="machine-readable JSON on stdout (SI units)")
     parser.add_argument("--keep", type=Path, default=None, help="keep the recordings and logs in this folder")
+    parser.add_argument("--plots", type=Path, default=None,
+                        help="write a PNG of the platform pose per case into this folder")
     parser.add_argument("--runs", type=int, default=1,
                         help="runs of each case through the graph; with more than one, the median and "
                              "range of each figure are printed too")
@@ -209,18 +249,26 @@ def main(argv: list[str] | None = None) -> int:
     workdir = args.keep or Path(tempfile.mkdtemp(prefix="hexapod-casestudy-"))
     workdir.mkdir(parents=True, exist_ok=True)
     results = []
+    plots: list[str] = []
     try:
         for case in cases:
             for ff in ffs:
-                sim = sim_figures(design, case, gains, ff)
+                sim_series: list[tuple[np.ndarray, ...]] = []
+                graph_series: list[tuple[np.ndarray, ...]] = []
+                sim = sim_figures(design, case, gains, ff, sim_series)
                 for run in range(args.runs):
                     if not args.json:
                         print(f"running {case} step, feed-forward {'on' if ff else 'off'}, mode {args.mode}"
                               + (f", run {run + 1} of {args.runs}" if args.runs > 1 else "") + " ...", flush=True)
                     bag = run_case(args.design, case, ff, args.mode, args.pid_params, workdir, run)
                     results.append({"case": case, "feedforward": ff, "mode": args.mode, "run": run + 1,
-                                    "graph": graph_figures(bag, case, args.design), "simulation": sim,
-                                    "recording": str(bag)})
+                                    "graph": graph_figures(bag, case, args.design, graph_series),
+                                    "simulation": sim, "recording": str(bag)})
+                if args.plots is not None:
+                    args.plots.mkdir(parents=True, exist_ok=True)
+                    plot = args.plots / f"{case}_{'ff' if ff else 'noff'}_graph_pose.png"
+                    plot_case(plot, case, ff, graph_series, sim_series[0])
+                    plots.append(str(plot))
     except GraphError as exc:
         print(f"casestudy: error: {exc}", file=sys.stderr)
         return 1
@@ -231,7 +279,8 @@ def main(argv: list[str] | None = None) -> int:
         for r in results:
             if args.keep is None:
                 r.pop("recording")
-        print(json.dumps({"design": design.name, "gains_file": str(gains_path), "results": results}, indent=2))
+        print(json.dumps({"design": design.name, "gains_file": str(gains_path), "results": results,
+                          "plots": plots}, indent=2))
         return 0
     print(f"\ndesign {design.name!r}, gains {gains_path}")
     for case in cases:
@@ -253,6 +302,8 @@ def main(argv: list[str] | None = None) -> int:
             for r in runs:
                 if r["graph"]["faults"]:
                     print(f"  faults during run {r['run']}: {r['graph']['faults']}")
+    if plots:
+        print("plots: " + ", ".join(plots))
     if args.keep is not None:
         print(f"recordings and logs in {workdir}")
     return 0

@@ -10,20 +10,23 @@ itself.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hexapod.bag.writer import BagWriter, TopicInfo
 from hexapod.casestudy import step_metrics
+from hexapod.casestudy_cli import read_gains_file
 from hexapod.design import load_design
 from hexapod.geometry import attachment_points, leg_lengths
 from hexapod.transforms import quaternion_from_rotation, rotation_from_rpy
 from hexapod_msgs.msg import DriverState, LegState, PlatformState
 from rclpy.serialization import serialize_message
 
-from hexapod_bringup.casestudy import RESPONSE, graph_figures
+from hexapod_bringup.casestudy import RESPONSE, graph_figures, plot_case, sim_figures
 from hexapod_ros.conversions import leg_state_msg
 
+SHIPPED = Path(__file__).resolve().parents[2] / "hexapod_control" / "config" / "pid_miniature.yaml"
 T0 = 1_800_000_000.0  # s, stamps of the synthetic run
 STEP = T0 + 5.0
 
@@ -113,3 +116,26 @@ def test_pitch_cross_coupling_and_faults_in_the_window(tmp_path) -> None:
     # A fault after the recorded window (the graph stopping) is not part of the case.
     write_run(tmp_path / "late", design, "pitch", size, fault_at=STEP + 3.5)
     assert graph_figures(tmp_path / "late", "pitch", "miniature")["faults"] == []
+
+
+def test_series_for_the_plot_and_the_simulation_measured_alike(tmp_path) -> None:
+    """graph_figures hands out the measured pose series it computed its figures from; the
+    simulated case is measured the same way (ADC readings, forward kinematics) and plotted beside."""
+    design = load_design("miniature")
+    size = math.radians(10.0)
+    t, y, offsets = write_run(tmp_path / "pitch", design, "pitch", size, sway=0.002)
+    series: list = []
+    got = graph_figures(tmp_path / "pitch", "pitch", "miniature", series)
+    (t_run, pose, reference), = series
+    assert pose.shape == (t_run.size, 6) and t_run.size == got["samples"]
+    window = t_run < RESPONSE
+    assert np.max(np.linalg.norm(pose[window, :3] - reference[window, :3], axis=1)) == got["cross_coupling"]
+    np.testing.assert_allclose(reference[t_run >= 0, 4], size)
+    sim_series: list = []
+    gains = read_gains_file(SHIPPED, design)
+    sim = sim_figures(design, "pitch", gains, True, sim_series)
+    (t_sim, pose_sim, _), = sim_series
+    assert sim["pose"]["rise_time_s"] == pytest.approx(0.28, abs=0.03)  # 13 mm of leg travel at 32 mm/s
+    assert 0 < sim["cross_coupling"] < 1e-3
+    plot_case(tmp_path / "pitch.png", "pitch", True, series, sim_series[0])
+    assert (tmp_path / "pitch.png").stat().st_size > 20_000
