@@ -294,3 +294,25 @@ def test_device_clock_takes_the_fastest_sample_and_follows_drift() -> None:
     # fast samples the offset estimate creeps up by at most the drift allowance (1 %).
     assert np.all((errors > 0.0) & (errors < 0.0005 + 0.001))
     assert errors.std() < 0.1 * np.std(delays)
+
+
+def test_stream_rates_count_by_device_time_so_a_backlog_read_at_once_is_no_rate_drop() -> None:
+    from hexapod.device.driver import _RateMeter
+
+    meter = _RateMeter()
+    # 200 Hz for 2 s of device time; the host reads the last 0.3 s only at the end, at once.
+    for k in range(400):
+        t = k * 0.005
+        meter.add(t, arrival=min(t, 1.7) + 100.0)
+    assert meter.rate(101.7) == 200.0  # by arrival, 140 frames came in the last second
+    # Every tenth frame lost: the rate says so.
+    lossy = _RateMeter()
+    for k in range(400):
+        if k % 10:
+            lossy.add(k * 0.005, arrival=k * 0.005)
+    assert lossy.rate(2.0) == 180.0
+    # Nothing for more than a second of host time: 0; a new device clock starts afresh.
+    assert meter.rate(102.8) == 0.0
+    meter.add(0.0, arrival=103.0)
+    meter.add(0.005, arrival=103.005)
+    assert meter.rate(103.01) == 2.0

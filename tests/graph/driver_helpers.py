@@ -58,6 +58,7 @@ class Watch:
         self.diagnostics_stamps: list[float] = []
         self.truth: list[PlatformState] = []
         self.truth_legs: list[LegState] = []
+        self.command_times: list[float] = []  #: ROS clock when each legs/command was published, s
         node.create_subscription(LegState, "legs/state", self.legs.append, STREAM_QOS)
         node.create_subscription(Imu, "imu/data", self.imu.append, SENSOR_QOS)
         node.create_subscription(DriverState, "driver/state", self.states.append, LATCHED_QOS)
@@ -141,6 +142,7 @@ class Watch:
         msg.mode = mode
         msg.value = [float(v) for v in np.broadcast_to(np.asarray(values, dtype=float), (6,))]
         self.command_pub.publish(msg)
+        self.command_times.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
 
     def stream(self, mode: int, values: Any, seconds: float, rate: float = 100.0) -> int:
         """Publish the same command at ``rate`` for ``seconds`` while spinning; returns the count."""
@@ -152,6 +154,11 @@ class Watch:
             count += 1
             self.ros.spin_until(lambda: False, period)
         return count
+
+
+STATE_NAMES = {DriverState.PARKED: "PARKED", DriverState.ENGAGING: "ENGAGING",
+               DriverState.ENGAGED: "ENGAGED", DriverState.PARKING: "PARKING",
+               DriverState.FAULT: "FAULT"}
 
 
 def stamps(messages) -> np.ndarray:

@@ -2,14 +2,15 @@
 
 Lifecycle transitions through the standard ``driver/change_state`` service;
 engage ramp; LENGTH and EFFORT commands move the simulated (MuJoCo) legs;
-leg feedback and IMU at their rates with sane values; park and clean-up.
+leg feedback and IMU at their rates with sane values, and the diagnostics'
+rates, latencies and state agreeing with them; park and clean-up.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from driver_helpers import HOME_LENGTH, PARK_LENGTH, Watch, stamps, virtual_device
+from driver_helpers import HOME_LENGTH, PARK_LENGTH, STATE_NAMES, Watch, stamps, virtual_device
 from hexapod_msgs.msg import DriverState, LegCommand
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
@@ -65,9 +66,32 @@ def test_lifecycle_session_engage_ramp_commands_rates_and_park(ros, tmp_path) ->
         np.testing.assert_allclose(watch.legs[-1].length, HOME_LENGTH, atol=0.0005)
 
         # At rest at home: feedback and IMU at 200 Hz (device stamps), gravity up along platform z.
-        n_legs, n_imu = len(watch.legs), len(watch.imu)
+        n_legs, n_imu, n_diag = len(watch.legs), len(watch.imu), len(watch.diagnostics)
+        t_stream = ros.node.get_clock().now().nanoseconds * 1e-9
         watch.stream(LegCommand.MODE_LENGTH, HOME_LENGTH, 1.5)
         legs, imu = watch.legs[n_legs:], watch.imu[n_imu:]
+        watch.stream(LegCommand.MODE_LENGTH, HOME_LENGTH, 0.8)  # > 1 s rate window + a diagnostics period
+
+        # The diagnostics composed after a whole rate window (1 s) of this stream: the
+        # configured rates (200 Hz feedback and IMU, 10 Hz STATUS), the commands this test
+        # published in that second, round trips of a few ms, the state of driver/state.
+        composed = [(t, d) for t, d in zip(watch.diagnostics_stamps[n_diag:], watch.diagnostics[n_diag:])
+                    if t > t_stream + 1.05]
+        assert composed, f"no diagnostics within the stream: {watch.diagnostics_stamps[n_diag:]}"
+        t_diag, diag = composed[0]
+        for key, configured in (("rate_leg_feedback_hz", 200.0), ("rate_imu_hz", 200.0),
+                                ("rate_status_hz", 10.0)):
+            assert float(diag[key]) == pytest.approx(configured, rel=0.2), (key, diag[key])
+        published = np.array(watch.command_times)
+        sent = np.count_nonzero((published > t_diag - 1.0) & (published <= t_diag))
+        assert sent > 50 and float(diag["rate_commands_hz"]) == pytest.approx(sent, rel=0.2), (
+            diag["rate_commands_hz"], sent)
+        rtt = [float(diag[k]) for k in ("rtt_median_ms", "rtt_p99_ms", "rtt_max_ms")]
+        assert 0.0 < rtt[0] <= rtt[1] <= rtt[2] and rtt[0] < 50.0, rtt
+        c2f = [float(diag[k]) for k in ("command_to_feedback_median_ms", "command_to_feedback_p99_ms")]
+        assert 0.0 < c2f[0] <= c2f[1] and c2f[0] < 50.0, c2f
+        assert diag["state"] == STATE_NAMES[watch.states[-1].state] == "ENGAGED"
+        assert diag["connected"] == "True" and diag["port"] == str(link)
         for messages in (legs, imu):
             dt = np.diff(stamps(messages))
             # Stamps are device time mapped to host time; between the fastest samples the
@@ -123,6 +147,16 @@ def test_configure_fails_cleanly_without_a_device(ros, tmp_path) -> None:
     assert "cannot open" in driver.output
 
 
+@pytest.mark.timeout(60)
+def test_configure_on_a_loopback_port_fails_and_says_it_is_not_a_device(ros) -> None:
+    with node_process("hexapod_driver", "driver",
+                      params={"port": "loop://", "handshake_timeout": 0.5}) as driver:
+        assert not change_state(ros, Transition.TRANSITION_CONFIGURE)
+        assert lifecycle_state(ros) == State.PRIMARY_STATE_UNCONFIGURED
+        assert driver.proc.poll() is None
+    assert "loop://" in driver.output and "loopback" in driver.output, driver.output
+
+
 @pytest.mark.timeout(90)
 def test_the_shipped_parameter_file_starts_driver_and_virtual_device(ros, tmp_path) -> None:
     from ament_index_python.packages import get_package_share_directory
@@ -138,9 +172,18 @@ def test_the_shipped_parameter_file_starts_driver_and_virtual_device(ros, tmp_pa
                 lambda: bool(watch.states) and watch.states[-1].state in (DriverState.ENGAGING,
                                                                           DriverState.ENGAGED), 20.0), (
                 f"{watch.state_name()}\n{driver.output}\n{device.output}")
-            assert ros.spin_until(lambda: len(watch.imu) > 20, 10.0)
-            n = len(watch.imu)
-            watch.spin(1.0)  # past the start of the ramp (it moves at a constant 5 mm/s)
-            # The shipped device has sensor noise (0.02 m/s^2); its IMU still reads gravity up.
-            z = np.array([m.linear_acceleration.z for m in watch.imu[n:]])
-            assert len(z) > 100 and abs(z.mean() - G0) < 0.02
+            # Held at home (the shipped command timeout is 0.5 s), past the ramp: where the ramp
+            # starts the servo takes the platform from rest to 5 mm/s with up to 1.5 m/s^2 for
+            # some tens of ms, and a window that catches it moves the mean by 0.01-0.02 m/s^2,
+            # more when the window is short or a starved test process drops IMU samples
+            # (best effort, depth 10). Samples are picked by their stamps, not by arrival.
+            watch.engage_and_hold()
+            t0 = ros.node.get_clock().now().nanoseconds * 1e-9
+            watch.stream(LegCommand.MODE_LENGTH, HOME_LENGTH, 1.5)
+            imu = [m for m in watch.imu if stamps([m])[0] >= t0 + 0.2]
+            assert len(imu) > 0.8 * 200 * 1.2, f"{len(imu)} IMU samples in 1.2 s"
+            # The shipped device has sensor noise (0.02 m/s^2); its IMU reads gravity up,
+            # with that noise.
+            z = np.array([m.linear_acceleration.z for m in imu])
+            assert abs(z.mean() - G0) < 0.02
+            assert z.std() == pytest.approx(0.02, rel=0.2)

@@ -257,16 +257,28 @@ class _Request:
 
 @dataclass
 class _RateMeter:
-    times: deque[float] = field(default_factory=deque)
+    """Events in the last ``_WINDOW`` of their own clock (device time for device streams).
 
-    def add(self, now: float) -> None:
-        self.times.append(now)
-        while self.times and now - self.times[0] > _WINDOW:
+    Counting by the device's timestamps, a reader thread that falls behind and
+    then reads a backlog at once does not show as a rate that drops and jumps;
+    frames lost on the way still lower it. A stream that stopped (nothing
+    arrived for ``_WINDOW`` of host time) reads 0.
+    """
+
+    times: deque[float] = field(default_factory=deque)
+    last_arrival: float = -math.inf  #: host monotonic time of the newest event, s
+
+    def add(self, t: float, arrival: float | None = None) -> None:
+        if self.times and t < self.times[-1]:
+            self.times.clear()  # a new device clock (reconnection, device restart)
+        self.times.append(t)
+        self.last_arrival = t if arrival is None else arrival
+        while self.times and t - self.times[0] >= _WINDOW:
             self.times.popleft()
 
     def rate(self, now: float) -> float:
-        while self.times and now - self.times[0] > _WINDOW:
-            self.times.popleft()
+        if now - self.last_arrival > _WINDOW:
+            self.times.clear()
         return len(self.times) / _WINDOW
 
 
@@ -486,7 +498,12 @@ class DeviceDriver:
         return result
 
     def statistics(self) -> dict[str, Any]:
-        """Link and driver figures for diagnostics (counts since start, rates over 1 s)."""
+        """Link and driver figures for diagnostics (counts since start, rates over 1 s).
+
+        The device streams' rates count the frames of the last second of device
+        time (by their timestamps), the commands' rate those sent in the last
+        second; a stream that stopped for a second reads 0.
+        """
         with self._lock:
             now = time.monotonic()
             stats: dict[str, Any] = {
@@ -671,8 +688,8 @@ class DeviceDriver:
         return t
 
     def _on_leg_feedback(self, msg: LegFeedback, wall: float, mono: float) -> None:
-        self._rates["leg_feedback"].add(mono)
         t = self._device_time(msg.timestamp_us)
+        self._rates["leg_feedback"].add(t, mono)
         lengths = self.calibration.counts_to_lengths(msg.adc_counts)
         self._lengths = lengths
         _, velocities = self._estimator.update(t, lengths)
@@ -685,8 +702,8 @@ class DeviceDriver:
                                                           tuple(msg.adc_counts), mono)))
 
     def _on_imu(self, msg: ImuSample, wall: float, mono: float) -> None:
-        self._rates["imu"].add(mono)
         t = self._device_time(msg.timestamp_us)
+        self._rates["imu"].add(t, mono)
         specific_force, rate = imu_sample_to_si(msg)
         stamp = self._clock_map.stamp(t, wall)
         if self.on_imu is not None:
@@ -729,8 +746,7 @@ class DeviceDriver:
             self._apply_device_state(st, now)
 
     def _on_status(self, msg: Status, now: float) -> None:
-        self._rates["status"].add(now)
-        self._device_time(msg.timestamp_us)
+        self._rates["status"].add(self._device_time(msg.timestamp_us), now)
         previous = self.device_status
         self.device_status = msg
         if self._estop_left and msg.state == DeviceState.FAULT and msg.faults & Fault.ESTOP:
