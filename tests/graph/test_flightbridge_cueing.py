@@ -199,8 +199,12 @@ def test_sustained_acceleration_tilts_at_a_limited_rate_and_stale_input_washes_o
     assert after.sum() > 0.5 * RATE
     assert track.excursion()[after].max() < 1e-9
     washout = slice(n_engaged, None)
-    print("wash-out: max |a| %.3f m/s^2, max |omega| %.2f deg/s (tilt rate limit %.1f deg/s)" % (
-        np.abs(track.a[washout]).max(), np.degrees(np.abs(track.w[washout]).max()), np.degrees(rate_limit)))
+    w_washout = np.linalg.norm(track.w[washout], axis=1).max()
+    print("wash-out: max |a| %.3f m/s^2, max |omega| %.4f deg/s (tilt rate limit %.1f deg/s)" % (
+        np.abs(track.a[washout]).max(), np.degrees(w_washout), np.degrees(rate_limit)))
+    # the fade to neutral turns the platform back from its tilt within the tilt-rate limit too
+    assert w_washout <= rate_limit * (1 + 1e-6)
+    assert w_washout > 0.9 * rate_limit  # from 3.5 deg the wash-out is rate limited
     assert status.level == DiagnosticStatus.WARN and "stale" in status.message and values["stale"] == "True"
 
 
