@@ -6,8 +6,8 @@ Not a test: it prints figures and never fails on time.
    as a ratio to what the configured serial line can carry at all (the
    baseline that matters: the frames per second of the line rate), and to
    the C CRC of the same bytes (``binascii.crc_hqx``) measured in the same run.
-2. Round trip host -> device -> host through a pseudo-terminal at 500 Hz and
-   1 kHz: the virtual device (MuJoCo plant when importable, its own process,
+2. Round trip host -> device -> host through a pseudo-terminal at 200 Hz,
+   500 Hz and 1 kHz: the virtual device (MuJoCo plant when importable, its own process,
    ``python -m hexapod.device``) with feedback and IMU streams at the command rate; the
    host is :class:`hexapod.device.driver.DeviceDriver` (reader thread, ACK_ALL).
    Printed: ACK round trip (command written -> its ACK read) and
@@ -15,7 +15,13 @@ Not a test: it prints figures and never fails on time.
    ACK, i.e. sampled after the command was applied), median and p99, and the
    frames lost in each direction. A pty ignores the baud rate: bytes move as
    fast as the processes copy them, so the line time of the configured baud
-   rate is printed beside as the floor a real UART would add.
+   rate is printed beside as the floor a real UART would add. A rate whose
+   streams (with their ACKs) need more than the line carries is not run but
+   reported ("exceeds the line rate") and counted, as the device would refuse
+   its CONFIGURE or a real line would lose bytes.
+
+The baud rate defaults to the driver's (``DriverConfig.baudrate``, the
+``baudrate`` parameter of the ``driver`` node).
 
 Run:  .venv/bin/python bench/bench_driver.py [--quick] [--baudrate 1000000]
 """
@@ -104,6 +110,15 @@ def start_device(link: Path, baudrate: int, plant: str) -> subprocess.Popen[str]
     return proc
 
 
+class LineRateExceeded(Exception):
+    """The device refused the CONFIGURE of these stream rates at its baud rate."""
+
+
+#: Bytes per second towards the host at a stream rate: feedback, IMU and an ACK per cycle, STATUS at 10 Hz.
+def bytes_to_host(hz: int) -> int:
+    return hz * (LegFeedback.SIZE + 8 + ImuSample.SIZE + 8 + Ack.SIZE + 8) + 10 * (Status.SIZE + 8)
+
+
 def round_trip(baudrate: int, hz: int, seconds: float, link: Path, plant: str) -> dict[str, float]:
     design = load_design("miniature")
     device = start_device(link, baudrate, plant)
@@ -112,6 +127,8 @@ def round_trip(baudrate: int, hz: int, seconds: float, link: Path, plant: str) -
         engage_speed=0.03, command_timeout=1.0, latency_window=1_000_000))
     try:
         ok, message = driver.open()
+        if not ok and "refused CONFIGURE" in message:
+            raise LineRateExceeded(message)
         if not ok:
             raise RuntimeError(message)
         driver.engage()
@@ -161,8 +178,9 @@ def round_trip(baudrate: int, hz: int, seconds: float, link: Path, plant: str) -
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shorter runs")
-    parser.add_argument("--baudrate", type=int, default=1_000_000,
-                        help="nominal line rate for the reference figures (default 1 Mbaud)")
+    parser.add_argument("--baudrate", type=int, default=DriverConfig.baudrate,
+                        help=f"line rate of the device and of the reference figures "
+                             f"(default the driver's, {DriverConfig.baudrate} baud)")
     parser.add_argument("--plant", default="auto", choices=("auto", "mujoco", "simple"),
                         help="plant of the virtual device (auto: MuJoCo when importable)")
     args = parser.parse_args()
@@ -175,12 +193,23 @@ def main() -> int:
           f"reference line {args.baudrate} baud = {line:.0f} B/s)")
     print(f"   {'rate':>6} {'ACK rtt med/p99 ms':>20} {'cmd->feedback med/p99 ms':>26} "
           f"{'lost h->d / d->h / no ACK':>27} {'line use d->h':>14} {'UART floor ms':>14}")
+    exceeded = []
     with tempfile.TemporaryDirectory() as folder:
-        for hz in (500, 1000):
-            r = round_trip(args.baudrate, hz, 2.0 if args.quick else 5.0, Path(folder) / f"tty{hz}",
-                           args.plant)
-            to_host = hz * (24 + 25 + 11) + 10 * 22  # feedback, IMU, ACK per cycle; STATUS
-            floor = (33 + 11) * BITS_PER_BYTE / args.baudrate * 1e3  # command + ACK on the wire
+        for hz in (200, 500, 1000):
+            to_host = bytes_to_host(hz)
+            if to_host > line:
+                exceeded.append(hz)
+                print(f"   {hz:>4}Hz exceeds the line rate: {to_host} B/s towards the host "
+                      f"({to_host / line:.0%} of {line:.0f} B/s), not run")
+                continue
+            try:
+                r = round_trip(args.baudrate, hz, 2.0 if args.quick else 5.0, Path(folder) / f"tty{hz}",
+                               args.plant)
+            except LineRateExceeded as exc:
+                exceeded.append(hz)
+                print(f"   {hz:>4}Hz exceeds the line rate: {exc}")
+                continue
+            floor = (ActuatorCommand.SIZE + 8 + Ack.SIZE + 8) * BITS_PER_BYTE / args.baudrate * 1e3
             print(f"   {hz:>4}Hz {r['rtt_median']:>9.3f} / {r['rtt_p99']:<8.3f} "
                   f"{r['c2f_median']:>13.3f} / {r['c2f_p99']:<10.3f} "
                   f"{r['lost_to_device']:>9} / {r['lost_to_host']} / {r['acks_missing']:<8} "
@@ -188,6 +217,9 @@ def main() -> int:
             if r["rejected"] or r["state"] != "ENGAGED":
                 print(f"        note: {r['rejected']} frames rejected, state {r['state']}")
             print(f"        {r['sent']} commands")
+    if exceeded:
+        print(f"\n   {len(exceeded)} rate(s) exceed the line rate at {args.baudrate} baud: "
+              f"{', '.join(f'{hz} Hz' for hz in exceeded)} (--baudrate 1000000 carries 1 kHz)")
     print("\n   ACK rtt: command written -> its ACK read by the reader thread (both processes "
           "in Python).\n   cmd->feedback: command written -> first LEG_FEEDBACK after its ACK "
           "(device samples at its 1 kHz tick).\n   UART floor: time a real line at the reference "
