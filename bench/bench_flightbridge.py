@@ -18,7 +18,9 @@ Not a test: it prints figures and never fails on them.
 2. Cue fidelity of the reference manoeuvre (:func:`hexapod.fidelity.takeoff_and_turn`:
    take-off roll, rotation, climb, a coordinated 30 deg turn) through the
    classical washout of each bundled design with its own parameter file
-   (miniature, human_scale), by :func:`hexapod.fidelity.cue_fidelity`.
+   (miniature, human_scale), by :func:`hexapod.fidelity.cue_fidelity`, with
+   the peak leg speed, the least stroke margin, the peak tilt and the
+   hard-limited steps of the run (the tables of docs/cueing.md).
 
 Run:  source env.sh && python bench/bench_flightbridge.py [--quick] [--seconds S]
 """
@@ -215,6 +217,7 @@ def fidelity() -> None:
     from hexapod.cueing import ClassicalWashout, load_cueing_parameters
     from hexapod.design import load_design
     from hexapod.fidelity import cue_fidelity, takeoff_and_turn
+    from hexapod.kinematics import design_attachments, leg_kinematics, stroke_margin
 
     dt = 1.0 / 120.0
     for name in ("miniature", "human_scale"):
@@ -230,7 +233,12 @@ def fidelity() -> None:
               f"({m.t.size} samples at {1 / dt:g} Hz; washout {1e6 * elapsed / m.t.size:.0f} us/step, "
               f"{m.t.size * dt / elapsed:.0f}x real time)")
         print(table.to_text())
-        print(f"hard-limited steps: {washout.hard_limited_steps}")
+        tr = run.trajectory
+        legs = leg_kinematics(*design_attachments(design), tr.t_base, tr.R_base_platform, tr.v_base, tr.omega_base)
+        tilt = np.degrees(np.arccos(np.clip(tr.R_base_platform[:, 2, 2], -1.0, 1.0)))
+        print(f"peak leg speed {1e3 * np.abs(legs.Ldot).max():.1f} mm/s of {1e3 * design.actuator.max_speed:g}; "
+              f"least stroke margin {1e3 * stroke_margin(design, tr.t_base, tr.R_base_platform).min():.1f} mm; "
+              f"peak tilt {tilt.max():.1f} deg; hard-limited steps: {washout.hard_limited_steps}")
 
 
 def main(argv: list[str] | None = None) -> int:
