@@ -139,6 +139,34 @@ def test_rref_decoder_differentiates_without_p_dot():
     assert "differentiated" in r.value.source
 
 
+def test_rref_derivative_restarts_when_x_plane_time_goes_back():
+    """X-Plane restarted (its running time starts over): the derivative forgets the old run.
+
+    Without the restart the filter would ignore every sample until the new time passes the old
+    one (a sample older than the last is dropped) and hold the old run's derivative meanwhile.
+    """
+    refs = [d for d in XPLANE_DATAREFS if d.key not in ("p_dot", "q_dot", "r_dot")]
+    dec = XPlaneRrefDecoder(datarefs=refs, tau=0.0)
+    keys = [d.key for d in refs]
+
+    def feed(p: float, t: float):
+        vals = _full_values(p=p, time=t)
+        return dec.feed(_rref([(i, vals[key]) for i, key in enumerate(keys)]), 0.0).value
+
+    # times and rates exact in the packets' float32
+    for k in range(3):  # the first run: roll rate rising at 1 rad/s^2
+        s = feed(0.125 * k, 100.0 + 0.125 * k)
+    assert_allclose(s.angular_acceleration_body, [1.0, 0.0, 0.0], rtol=1e-5)
+    s = feed(0.0, 0.5)  # X-Plane started again: time back to 0.5 s
+    assert s.stamp == 0.5
+    assert_allclose(s.angular_acceleration_body, [0.0, 0.0, 0.0], atol=1e-12)  # no history yet
+    s = feed(-0.25, 0.625)  # and differentiated on the new run's time at once: -2 rad/s^2
+    assert s.stamp == 0.625
+    assert_allclose(s.angular_acceleration_body, [-2.0, 0.0, 0.0], rtol=1e-5)
+    s = feed(-0.5, 0.75)
+    assert_allclose(s.angular_acceleration_body, [-2.0, 0.0, 0.0], rtol=1e-5)
+
+
 def test_subscription_life_cycle():
     sub = RrefSubscription(frequency_hz=30, resubscribe_after=2.0)
     assert sub.poll(0.0) == []  # idle: nothing
