@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 
@@ -15,6 +16,13 @@ RCLError = rclpy_implementation.RCLError
 from rclpy.node import Node
 
 
+#: s, how long a Python thread may hold the GIL while another waits for it (the interpreter's
+#: default is 5 ms). Nodes with a thread of their own on a deadline (the driver's reader thread
+#: closing the length loop, the virtual device's physics, the trajectory pacer) share the GIL with
+#: the executor; a shorter interval bounds how long such a thread waits behind a callback.
+GIL_SWITCH_INTERVAL = float(os.environ.get("HEXAPOD_GIL_SWITCH_INTERVAL", "0.0005"))
+
+
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Init rclpy, build the node, spin until Ctrl-C or shutdown, clean up.
 
@@ -24,6 +32,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
     A node with a ``finished`` attribute (an rclpy Future) ends the process
     when that future completes (e.g. a trajectory that reached its duration).
     """
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     rclpy.init(args=args)
     node = None
     try:

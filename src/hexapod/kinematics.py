@@ -21,6 +21,7 @@ otherwise. No function modifies its arguments.
 from __future__ import annotations
 
 import functools
+import math
 import logging
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence, Union
@@ -664,6 +665,78 @@ def platform_motion_from_legs(
     velocity_part = leg_kinematics(b, p, t, R, v, omega, zero, zero).Lddot
     accel = _solve_each(J, Lddot - velocity_part)
     return PlatformMotion(t, R, v, omega, accel[:, :3], accel[:, 3:], np.atleast_1d(fk.success))
+
+
+def _rotation_single(phi: FloatArray) -> FloatArray:
+    """Rodrigues' formula for one rotation vector (3,), rad."""
+    theta = math.sqrt(float(phi @ phi))
+    K = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
+    if theta < 1e-8:
+        return np.eye(3) + K + 0.5 * (K @ K)
+    return np.eye(3) + (math.sin(theta) / theta) * K + ((1.0 - math.cos(theta)) / (theta * theta)) * (K @ K)
+
+
+def platform_motion_from_legs_single(
+    design: Design,
+    lengths: ArrayLike,
+    length_rates: ArrayLike,
+    length_accelerations: ArrayLike,
+    guess: tuple[ArrayLike, ArrayLike],
+    *,
+    tol: float = 1e-12,
+    max_iter: int = 20,
+) -> tuple[FloatArray, ...] | None:
+    """:func:`platform_motion_from_legs` for one sample near ``guess``, fast.
+
+    The same equations on (6, 3) arrays without a sample axis, for a node
+    that needs one sample per message (about a fifth of the batched call's
+    time): Newton steps from the ``guess`` pose (limited to 20 mm and 0.2 rad
+    like :func:`forward_kinematics`), the twist from ``J [v; omega] = Ldot``
+    and the acceleration from ``J [a; alpha] = Lddot - s.(omega x (omega x q))
+    - (|V|^2 - Ldot^2) / L``, the velocity-product part of the leg
+    accelerations.
+
+    Returns
+    -------
+    (t, R, v, omega, a, alpha) : shapes (3,), (3, 3), (3,) ...; None when the
+        Newton steps do not converge within ``max_iter`` or J is singular.
+    """
+    b, p = design_attachments(design)
+    target = np.asarray(lengths, dtype=float).reshape(6)
+    t = np.array(guess[0], dtype=float).reshape(3)
+    R = np.array(guess[1], dtype=float).reshape(3, 3)
+    try:
+        for _ in range(max_iter + 1):
+            q = p @ R.T
+            S = q + (t - b)
+            L = np.sqrt(np.einsum("ij,ij->i", S, S))
+            err = target - L
+            if np.abs(err).max() < tol:
+                break
+            s = S / L[:, None]
+            delta = np.linalg.solve(np.hstack([s, cross(q, s)]), err)
+            dt_norm, dphi_norm = np.linalg.norm(delta[:3]), np.linalg.norm(delta[3:])
+            scale = min(1.0, 0.02 / max(dt_norm, 1e-300), 0.2 / max(dphi_norm, 1e-300))
+            delta *= scale
+            t = t + delta[:3]
+            R = _rotation_single(delta[3:]) @ R
+        else:
+            return None
+        s = S / L[:, None]
+        J = np.hstack([s, cross(q, s)])
+        Ldot = np.asarray(length_rates, dtype=float).reshape(6)
+        twist = np.linalg.solve(J, Ldot)
+        v, omega = twist[:3], twist[3:]
+        V = v + cross(omega, q)
+        centripetal = cross(omega, cross(omega, q))
+        velocity_part = (np.einsum("ij,ij->i", s, centripetal)
+                         + (np.einsum("ij,ij->i", V, V) - Ldot * Ldot) / L)
+        accel = np.linalg.solve(J, np.asarray(length_accelerations, dtype=float).reshape(6) - velocity_part)
+    except np.linalg.LinAlgError:
+        return None
+    if not (np.all(np.isfinite(accel)) and np.all(np.isfinite(twist))):
+        return None
+    return t, R, v, omega, accel[:3], accel[3:]
 
 
 def _solve_each(J: FloatArray, rhs: FloatArray) -> FloatArray:

@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from hexapod.design import Design
-from hexapod.kinematics import inverse_kinematics, is_reachable, platform_motion_from_legs
+from hexapod.kinematics import inverse_kinematics, is_reachable, platform_motion_from_legs_single
 
 FloatArray = NDArray[np.float64]
 
@@ -266,18 +266,16 @@ class SetpointConditioner:
         """``(t, R, v, omega, a, alpha)`` of the platform moving the legs as ``setpoint`` commands them.
 
         Unlimited setpoints give their own (projected) motion. Limited ones
-        give :func:`hexapod.kinematics.platform_motion_from_legs` of the leg
-        setpoints, warm-started from the previous pose; None if its
+        give :func:`hexapod.kinematics.platform_motion_from_legs_single` of
+        the leg setpoints, warm-started from the previous pose; None if its
         forward kinematics does not converge.
         """
         if not setpoint.limited:
             self._last_pose = (setpoint.t_base, setpoint.R_base_platform)
             return (setpoint.t_base, setpoint.R_base_platform, setpoint.v_base, setpoint.omega_base,
                     setpoint.a_base, setpoint.alpha_base)
-        m = platform_motion_from_legs(self.design, setpoint.lengths, setpoint.length_rates,
-                                      setpoint.length_accelerations, self._last_pose)
-        if not bool(m.success[0]):
-            self._last_pose = None
-            return None
-        self._last_pose = (m.t_base[0], m.R_base_platform[0])
-        return (m.t_base[0], m.R_base_platform[0], m.v_base[0], m.omega_base[0], m.a_base[0], m.alpha_base[0])
+        guess = self._last_pose or (setpoint.t_base, setpoint.R_base_platform)
+        motion = platform_motion_from_legs_single(self.design, setpoint.lengths, setpoint.length_rates,
+                                                  setpoint.length_accelerations, guess)
+        self._last_pose = None if motion is None else (motion[0], motion[1])
+        return motion

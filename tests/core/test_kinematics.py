@@ -25,6 +25,7 @@ from hexapod.kinematics import (
     jacobian,
     leg_kinematics,
     platform_motion_from_legs,
+    platform_motion_from_legs_single,
     rotation_from_rotation_vector,
     stroke_margin,
     ujoint_axes,
@@ -229,6 +230,23 @@ def test_platform_motion_from_legs_inverts_inverse_kinematics(design: Design) ->
     one = platform_motion_from_legs(design, kin.L[7], kin.Ldot[7], kin.Lddot[7], guess=(t[6], R[6]))
     assert one.t_base.shape == (1, 3)
     assert_allclose(one.alpha_base[0], alpha[7], rtol=0, atol=1e-7)
+
+
+def test_single_sample_platform_motion_equals_the_batched_one(design: Design) -> None:
+    t, R, v, omega, a, alpha = _trajectory(design, np.linspace(0.0, 5.0, 40))
+    kin = inverse_kinematics(design, t, R, v, omega, a, alpha)
+    batched = platform_motion_from_legs(design, kin.L, kin.Ldot, kin.Lddot)
+    home = (np.array([0.0, 0.0, design.geometry.home_height]), np.eye(3))
+    for k in range(40):
+        guess = home if k == 0 else (t[k - 1], R[k - 1])
+        one = platform_motion_from_legs_single(design, kin.L[k], kin.Ldot[k], kin.Lddot[k], guess)
+        assert one is not None
+        for got, want in zip(one, (batched.t_base, batched.R_base_platform, batched.v_base, batched.omega_base,
+                                   batched.a_base, batched.alpha_base)):
+            assert_allclose(got, want[k], rtol=0, atol=1e-9 * max(1.0, np.abs(want[k]).max()))
+    # Lengths no pose has (one leg far too long): no answer rather than a wrong one.
+    impossible = kin.L[0] + np.array([0.3, 0, 0, 0, 0, 0])
+    assert platform_motion_from_legs_single(design, impossible, kin.Ldot[0], kin.Lddot[0], home) is None
 
 
 def test_platform_motion_from_legs_matches_finite_differences_of_the_pose(design: Design) -> None:
