@@ -105,6 +105,27 @@ def test_commands_outside_the_stroke_or_too_fast_are_clamped_and_counted(session
 
 
 @pytest.mark.timeout(60)
+def test_the_driver_itself_limits_the_commanded_speed(session) -> None:
+    """The length commands the device receives move no faster than the actuator speed: the driver's
+    clamp, not the servo's own limit (the simulated servo is limited to 32 mm/s as well)."""
+    session.engage()
+    with session.device.lock:
+        start = session.device.firmware.target
+    far = start + 0.012  # m: within the stroke, a jump of 12 mm
+    began = time.monotonic()
+    results = session.stream(CommandMode.LENGTH, far, 0.05)
+    elapsed = time.monotonic() - began
+    assert all(r.sent and r.clamped_speed and not r.clamped_stroke for r in results)
+    time.sleep(0.02)  # the last command reaches the device
+    with session.device.lock:
+        moved = session.device.firmware.target - start
+    # Each command may advance max_speed times the time since the previous one (or a period).
+    assert np.all(moved > 0)
+    assert moved.max() <= ACT.max_speed * (elapsed + 0.02) + 1e-6
+    assert moved.max() < 0.25 * 0.012
+
+
+@pytest.mark.timeout(60)
 def test_non_finite_commands_are_refused_whole_and_do_not_feed_the_watchdog(session) -> None:
     session.engage()
     bad = design_home_lengths(DESIGN).copy()

@@ -367,6 +367,11 @@ class VirtualFirmware:
         return (self.config.clock_offset_us + int(round(self.time * 1e6))) & 0xFFFFFFFF
 
     @property
+    def target(self) -> FloatArray:
+        """What the outputs follow: the position target (m) or the forces (N), shape (6,)."""
+        return self._target.copy()
+
+    @property
     def measured_lengths(self) -> FloatArray:
         """Leg lengths the firmware reads from its potentiometers, m, shape (6,)."""
         return self._measured.copy()
