@@ -4,7 +4,8 @@
               [--design miniature] [--pid-params FILE] [--runs N] [--plots DIR] [--json] [--keep DIR]
 
 Each case runs the closed-loop graph (trajectory step -> ik, inverse_dynamics
--> the length loop -> driver -> virtual device, every node its own process),
+-> the length loop -> driver -> virtual device, every node its own process;
+without fk, whose live estimate the figures do not use),
 recorded by the ``record`` executable; the figures (rise time, overshoot,
 settling time, steady-state error of the platform pose, and the cross-coupling:
 translation during the pitch step, rotation during the heave step) come from
@@ -78,6 +79,9 @@ def run_case(design_name: str, case: str, feedforward: bool, mode: str, pid_para
     nodes = closed_loop(design_name, str(workdir / f"{name}.tty"), {
         "signal": "step", "axis": axis, "amplitude": size, "start_time": STEP_AT, "rate": SETPOINT_RATE},
         pid_params, mode)
+    # The figures come from the recorded leg lengths: fk (live estimate, 3-D view) is not needed, and
+    # on a 2-core machine the third of a core it takes is better left to the loop and the device.
+    nodes = [node for node in nodes if node.name != "fk"]
     for node in nodes:
         if node.name == "driver" and mode == "effort_in_driver":
             node.parameters["loop.feedforward"] = feedforward

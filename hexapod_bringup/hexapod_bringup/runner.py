@@ -7,6 +7,12 @@ A node may declare a line that means it is ready (a regular expression); the
 runner waits for it before starting the next node. On exit (time up, Ctrl-C,
 a node that died) every process is stopped in reverse order: SIGINT to its
 process group, SIGKILL after a timeout.
+
+Nodes off the control path (the recorder, the state estimate and 3-D view of
+``fk``) run at a lower CPU priority (``nice``, :data:`BACKGROUND`), so that on
+a small machine the processes that close the loop (driver, virtual device)
+get the processor first; as on a real motion system, where the loop runs at
+real-time priority and logging does not.
 """
 
 from __future__ import annotations
@@ -21,6 +27,10 @@ from pathlib import Path
 from typing import Any
 
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+
+#: Nice increments of the executables off the control path, by (package, executable).
+BACKGROUND: dict[tuple[str, str], int] = {("hexapod_tools", "record"): 10, ("hexapod_kinematics", "fk"): 10}
 
 
 class GraphError(RuntimeError):
@@ -39,6 +49,8 @@ class NodeSpec:
     remappings: dict[str, str] = field(default_factory=dict)
     ready_pattern: str | None = None  #: regex in the output that means ready
     ready_timeout: float = 30.0  #: s
+    #: nice increment (lower CPU priority); None: :data:`BACKGROUND`'s, else 0
+    niceness: int | None = None
 
     def command(self, namespace: str = "") -> list[str]:
         try:
@@ -49,7 +61,9 @@ class NodeSpec:
         exe = Path(prefix) / "lib" / self.package / self.executable
         if not os.access(exe, os.X_OK):
             raise GraphError(f"{self.name}: {exe} is not an executable")
-        cmd = [str(exe), "--ros-args", "-r", f"__node:={self.name}"]
+        niceness = BACKGROUND.get((self.package, self.executable), 0) if self.niceness is None else self.niceness
+        cmd = ["nice", "-n", str(niceness)] if niceness else []
+        cmd += [str(exe), "--ros-args", "-r", f"__node:={self.name}"]
         if namespace:
             cmd += ["-r", f"__ns:={namespace}"]
         for f in self.params_files:

@@ -56,8 +56,9 @@ def generate_launch_description() -> LaunchDescription:
         Node(package="hexapod_control", executable="pid", name="pid", namespace=ns,
              parameters=[LaunchConfiguration("pid_params"), {**common, "mode": mode}], output="screen",
              condition=LaunchConfigurationNotEquals("mode", "effort_in_driver")),
+        # Off the control path: lower CPU priority, as the launch-free runner does (runner.BACKGROUND).
         Node(package="hexapod_kinematics", executable="fk", name="fk", namespace=ns, parameters=[common],
-             output="screen"),
+             output="screen", prefix="nice -n 10"),
         Node(package="hexapod_control", executable="trajectory", name="trajectory", namespace=ns,
              parameters=[{**common, "signal": LaunchConfiguration("signal"), "axis": LaunchConfiguration("axis"),
                           "amplitude": LaunchConfiguration("amplitude"),
