@@ -17,7 +17,6 @@ import threading
 import time
 
 import numpy as np
-from hexapod.errors import HexapodError
 from hexapod.trajectory import AXES, Chirp, Sine, Step, Trajectory, TrajectoryError, load_csv
 from hexapod.transforms import quaternion_from_rotation
 from hexapod_msgs.msg import PlatformState

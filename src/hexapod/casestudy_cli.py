@@ -21,7 +21,6 @@ import numpy as np
 import yaml
 
 from hexapod.control import GainError, PidGains
-from hexapod.errors import HexapodError
 from hexapod.design import Design, load_design
 from hexapod.errors import HexapodError
 

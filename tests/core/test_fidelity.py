@@ -162,7 +162,7 @@ def test_inputs_are_checked(miniature) -> None:
 
 def test_takeoff_and_turn_is_kinematically_consistent() -> None:
     m = takeoff_and_turn(0.01)
-    t, f, w = m.t, m.specific_force_body, m.omega_body
+    t, f = m.t, m.specific_force_body
     parked = t < 1.9
     np.testing.assert_allclose(f[parked], np.tile([0.0, 0.0, G], (parked.sum(), 1)), atol=1e-12)
     # Take-off roll: 2.5 m/s^2 forward (plus rumble in z only).

@@ -20,7 +20,7 @@ from hexapod.casestudy_cli import read_gains_file
 from hexapod.design import load_design
 from hexapod.geometry import attachment_points, leg_lengths
 from hexapod.transforms import quaternion_from_rotation, rotation_from_rpy
-from hexapod_msgs.msg import DriverState, LegState, PlatformState
+from hexapod_msgs.msg import DriverState, PlatformState
 from rclpy.serialization import serialize_message
 
 from hexapod_bringup.casestudy import RESPONSE, graph_figures, plot_case, sim_figures
