@@ -22,9 +22,11 @@ def test_background_nodes_run_at_a_lower_priority(tmp_path: Path) -> None:
         assert not graph.dead()
         fk_pid, ik_pid = graph.processes["fk"].pid, graph.processes["ik"].pid
         # nice execs the node: the process started is the node itself, at the lower priority.
+        # (nice's own command line names the node too: wait until nice has been replaced.)
         deadline = time.monotonic() + 10.0
-        while b"/lib/hexapod_kinematics/fk" not in Path(f"/proc/{fk_pid}/cmdline").read_bytes():
-            assert time.monotonic() < deadline, Path(f"/proc/{fk_pid}/cmdline").read_bytes()
+        while Path(f"/proc/{fk_pid}/cmdline").read_bytes().split(b"\0")[0].endswith(b"nice"):
+            assert time.monotonic() < deadline, "nice did not exec the node"
             time.sleep(0.05)
+        assert b"/lib/hexapod_kinematics/fk" in Path(f"/proc/{fk_pid}/cmdline").read_bytes()
         assert os.getpriority(os.PRIO_PROCESS, fk_pid) == min(own + BACKGROUND[("hexapod_kinematics", "fk")], 19)
         assert os.getpriority(os.PRIO_PROCESS, ik_pid) == own
