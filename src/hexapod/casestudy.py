@@ -102,7 +102,8 @@ class StepResponse:
 
     @property
     def max_overshoot_percent(self) -> float:
-        return max([m.overshoot_percent for m in self.leg_metrics] + [self.pose_metrics.overshoot_percent])
+        pose = [] if self.pose_metrics is None else [self.pose_metrics.overshoot_percent]
+        return max([m.overshoot_percent for m in self.leg_metrics] + pose)
 
     def to_dict(self) -> dict[str, Any]:
         axis, _ = CASES[self.case]
@@ -195,7 +196,7 @@ def simulate_step(
     traj = Trajectory.about_home(design, [(axis, Step(size, start=step_time))])
     dt = 1.0 / control_rate
     n = int(round(duration / dt))
-    time = np.arange(n) * dt
+    time = np.asarray(np.arange(n) * dt, dtype=float)
     ref = traj.sample(time)
     kin = inverse_kinematics(design, ref.t_base, ref.R_base_platform, ref.v_base, ref.omega_base,
                              ref.a_base, ref.alpha_base)
@@ -237,7 +238,8 @@ def simulate_step(
     pid.bumpless_start(state.leg_lengths, static, ff_forces[0] if feedforward else None)
     a = design.actuator
     low, span = a.min_length - pot_margin, a.stroke + 2 * pot_margin
-    quantum = None if adc_bits is None else span / (2**adc_bits - 1)
+    top_count = 0 if adc_bits is None else 2**adc_bits - 1
+    quantum = None if adc_bits is None else span / top_count
     rng = np.random.default_rng(seed)
     command = static.copy()
     pending: deque[tuple[int, FloatArray]] = deque()
@@ -247,8 +249,8 @@ def simulate_step(
         if not (length >= 0 and math.isfinite(start) and math.isfinite(length)):
             raise ValueError(f"stall ({start!r}, {length!r}): start and duration (>= 0) in s")
         first, end = int(math.ceil(start / ts - 1e-9)), int(math.floor((start + length) / ts + 1e-9))
-        held = (answered >= first) & (answered < end)
-        answered[held] = end
+        in_stall = (answered >= first) & (answered < end)
+        answered[in_stall] = end
     answered = np.maximum.accumulate(answered)
     timeout = 3 * dt if effort_timeout is None else float(effort_timeout)
     if not timeout >= 0:
@@ -266,7 +268,7 @@ def simulate_step(
             y = L
         else:
             counts = np.round((L - low) / quantum + adc_noise * rng.standard_normal(6))
-            y = low + np.clip(counts, 0, 2**adc_bits - 1) * quantum
+            y = low + np.clip(counts, 0, top_count) * quantum
         now = min(int(answered[k] // period_steps), n - 1)  # the setpoint when the sample is answered
         out = pid.update(dt, setpoint_L[now], y, setpoint_Ldot[now], ff_forces[now] if feedforward else None)
         measured[k], true[k], forces[k] = y, L, out.output

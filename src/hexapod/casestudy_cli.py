@@ -260,7 +260,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
           f" ({'requirements met' if met else 'requirements NOT met'})")
     print(_table(["case", "overshoot %", "cross-coupling", "settling ms"], [
         [c, f"{r.max_overshoot_percent:.2f}", f"{r.cross_coupling * (1e3 if c == 'pitch' else _DEG):.3f} "
-         f"{'mm' if c == 'pitch' else 'deg'}", f"{r.pose_metrics.settling_time * 1e3:.0f}"]
+         f"{'mm' if c == 'pitch' else 'deg'}", f"{r.pose_metrics.settling_time * 1e3:.0f}" if r.pose_metrics else "-"]
         for c, r in responses.items()]))
     if args.out:
         print(f"written to {args.out}")

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -67,7 +68,8 @@ class PidGains:
         unknown = set(changes) - {f.name for f in fields(self)}
         if unknown:
             raise GainError(f"{sorted(unknown)[0]}: not a controller setting")
-        return replace(self, **changes).validate()
+        values: dict[str, Any] = changes  # checked by validate()
+        return replace(self, **values).validate()
 
 
 @dataclass(frozen=True, eq=False)

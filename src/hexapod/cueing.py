@@ -478,7 +478,8 @@ def _soft_limit1(x: float, limit: float, knee: float) -> float:
     return math.copysign(k + (limit - k) * math.tanh((a - k) / (limit - k)), x)
 
 
-def _controllable_chain(num_asc: Sequence[float], den_asc: Sequence[float]) -> tuple[FloatArray, ...]:
+def _controllable_chain(num_asc: Sequence[float],
+                        den_asc: Sequence[float] | NDArray[np.floating[Any]]) -> tuple[FloatArray, ...]:
     """Controllable canonical form of ``P(s) = num(s) / den(s)`` (ascending coefficients).
 
     Returns A (n, n), B (n,), C_p, C_v, C_a (n,) and D_a: position, velocity

@@ -146,7 +146,7 @@ def _solve(H: FloatArray, c: FloatArray) -> FloatArray:
         if info != 0:
             raise np.linalg.LinAlgError("singular matrix")
         return x[None]
-    return np.linalg.solve(H, c)
+    return np.asarray(np.linalg.solve(H, c), dtype=float)
 
 
 @functools.lru_cache(maxsize=32)

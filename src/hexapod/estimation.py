@@ -95,6 +95,8 @@ class PlatformEstimator:
                 self.R = R_fk.copy()
             self._last_fk_position, self._last_fk_R = t_fk, R_fk
             return self.estimate()
+        # Set together with _last_leg_time, so known here.
+        assert self._last_fk_position is not None and self._last_fk_R is not None
         k_v = dt / (self.velocity_time + dt)
         raw_v = (t_fk - self._last_fk_position) / dt
         new_v = self.v + k_v * (raw_v - self.v)

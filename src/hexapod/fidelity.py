@@ -48,14 +48,23 @@ ANGULAR_VELOCITY = "angular_velocity"
 
 # ------------------------------------------------------------------ trajectory
 class PlatformSample(Protocol):
-    """Anything carrying one platform pose, twist and acceleration (e.g. ``CueingOutput``)."""
+    """Anything carrying one platform pose, twist and acceleration (e.g. ``CueingOutput``).
 
-    t_base: FloatArray
-    R_base_platform: FloatArray
-    v_base: FloatArray
-    omega_base: FloatArray
-    a_base: FloatArray
-    alpha_base: FloatArray
+    Read-only members, so frozen dataclasses match too.
+    """
+
+    @property
+    def t_base(self) -> FloatArray: ...
+    @property
+    def R_base_platform(self) -> FloatArray: ...
+    @property
+    def v_base(self) -> FloatArray: ...
+    @property
+    def omega_base(self) -> FloatArray: ...
+    @property
+    def a_base(self) -> FloatArray: ...
+    @property
+    def alpha_base(self) -> FloatArray: ...
 
 
 def _rows(x: ArrayLike, n: int | None, width: tuple[int, ...], name: str) -> FloatArray:

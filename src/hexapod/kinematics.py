@@ -715,7 +715,7 @@ def platform_motion_from_legs_single(
                 break
             s = S / L[:, None]
             delta = np.linalg.solve(np.hstack([s, cross(q, s)]), err)
-            dt_norm, dphi_norm = np.linalg.norm(delta[:3]), np.linalg.norm(delta[3:])
+            dt_norm, dphi_norm = float(np.linalg.norm(delta[:3])), float(np.linalg.norm(delta[3:]))
             scale = min(1.0, 0.02 / max(dt_norm, 1e-300), 0.2 / max(dphi_norm, 1e-300))
             delta *= scale
             t = t + delta[:3]
@@ -742,7 +742,7 @@ def platform_motion_from_legs_single(
 def _solve_each(J: FloatArray, rhs: FloatArray) -> FloatArray:
     """Solve N systems ``J x = rhs``; NaN rows where a J is singular."""
     try:
-        return np.linalg.solve(J, rhs[..., None])[..., 0]
+        return np.asarray(np.linalg.solve(J, rhs[..., None])[..., 0], dtype=float)
     except np.linalg.LinAlgError:
         out = np.full(rhs.shape, np.nan)
         for k in range(J.shape[0]):

@@ -714,9 +714,9 @@ class MujocoHexapod:
         d = self.data
         sd = d.sensordata
         quat = np.array(sd[self._s_quat])
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, quat)
-        R = R.reshape(3, 3)
+        R_flat = np.zeros(9)
+        mujoco.mju_quat2Mat(R_flat, quat)
+        R = R_flat.reshape(3, 3)
         qacc = d.qacc
         Lddot = np.array(qacc[self._slide_dof])
         forces = np.array(d.actuator_force)

@@ -166,7 +166,7 @@ def _provisional(base: Design, changes: Mapping[str, float | str]) -> Design:
 
     geometry = {f: si_value(f"geometry.{f}", changes[f"geometry.{f}"])
                 for f in _GEOMETRY_FIELDS if f"geometry.{f}" in changes}
-    actuator = {f: si_value(f"actuator.{f}", changes[f"actuator.{f}"])
+    actuator: dict[str, Any] = {f: si_value(f"actuator.{f}", changes[f"actuator.{f}"])
                 for f in _ACTUATOR_FIELDS if f"actuator.{f}" in changes}
     return dataclasses.replace(base, geometry=dataclasses.replace(base.geometry, **geometry),
                                actuator=dataclasses.replace(base.actuator, **actuator))
@@ -766,7 +766,7 @@ class _Objective:
                  home: str) -> None:
         self.base, self.fields, self.constraints, self.home = base, list(fields), list(constraints), home
 
-    def evaluate(self, x: Sequence[float]) -> tuple[float, Design | None, WorkspaceTable | None]:
+    def evaluate(self, x: Sequence[float] | FloatArray) -> tuple[float, Design | None, WorkspaceTable | None]:
         values = dict(zip(self.fields, map(float, x)))
         try:
             design = make_variant(self.base, values, self.home)
@@ -776,7 +776,7 @@ class _Objective:
         achieved = table_outputs(table)
         return _score(achieved, self.constraints), design, table
 
-    def __call__(self, x: Sequence[float]) -> float:
+    def __call__(self, x: Sequence[float] | FloatArray) -> float:
         return self.evaluate(x)[0]
 
 

@@ -78,7 +78,7 @@ class Step:
 
     def evaluate(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         if self.rise_time <= 0.0:
-            return self.amplitude * (t >= self.start), np.zeros_like(t), np.zeros_like(t)
+            return np.asarray(self.amplitude * (t >= self.start), dtype=float), np.zeros_like(t), np.zeros_like(t)
         T = self.rise_time
         u = np.clip((t - self.start) / T, 0.0, 1.0)
         inside = (t > self.start) & (t < self.start + T)
@@ -137,7 +137,7 @@ def _modulate(
     amplitude: float,
     carrier: tuple[FloatArray, FloatArray, FloatArray],
     envelope: tuple[FloatArray, FloatArray, FloatArray],
-    active: FloatArray,
+    active: NDArray[np.bool_],
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     f, df, ddf = carrier
     e, de, dde = envelope

@@ -499,9 +499,9 @@ def format_table(comparison: Comparison) -> str:
         lines.append("")
         lines.append(section.replace("_", " "))
         lines.append("  ".join(h.rjust(w) if c else h.ljust(w) for c, (h, w) in enumerate(zip(header, widths))))
-        for r in body:
+        for body_row in body:
             lines.append("  ".join(str(v).rjust(w) if c else str(v).ljust(w)
-                                   for c, (v, w) in enumerate(zip(r, widths))))
+                                   for c, (v, w) in enumerate(zip(body_row, widths))))
     for i, r in enumerate(runs):
         for note in r.notes:
             lines.append(f"note ({'AB'[i]}): {note}")

@@ -165,6 +165,7 @@ class TopicInfo:
 class _Compressor:
     def __init__(self, kind: str, level: int | None) -> None:
         self.kind = kind
+        self.compress: Callable[[bytes], bytes]
         if kind == "zstd":
             import zstandard
 
@@ -213,6 +214,14 @@ class McapFileWriter:
     compression_level : int, optional
         zstd level (default 3) or lz4 level (default 0).
     """
+
+    # The open chunk, set by _reset_chunk().
+    _chunk: bytearray
+    _chunk_messages: dict[int, list[tuple[int, int]]]
+    _chunk_start: int
+    _chunk_end: int
+    _pending: int
+    _pending_since: float | None
 
     def __init__(self, sink: Sink, *, compression: str = "zstd", chunk_size: int = DEFAULT_CHUNK_SIZE,
                  compression_level: int | None = None, library: str = LIBRARY) -> None:
@@ -367,10 +376,10 @@ class McapFileWriter:
 
     def _reset_chunk(self) -> None:
         self._chunk = bytearray()
-        self._chunk_messages: dict[int, list[tuple[int, int]]] = {}
+        self._chunk_messages = {}
         self._chunk_start = self._chunk_end = 0
         self._pending = 0
-        self._pending_since: float | None = None
+        self._pending_since = None
 
     def _mark_boundary(self) -> None:
         self._boundaries.append(_Committed(

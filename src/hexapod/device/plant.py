@@ -380,6 +380,8 @@ class SimplePlant:
             target = _as_six(values, "values")
         self._mode = mode
         h = self.timestep
+        v_hi: FloatArray | float
+        v_lo: FloatArray | float
         for _ in range(n):
             if mode == DriveMode.HOLD:
                 a = np.zeros(NUM_LEGS)
