@@ -78,6 +78,7 @@ def test_heave_step_through_the_full_loop_settles_and_is_recorded(ros, tmp_path)
 #: 0.21-2.6 mm. The tail comes from disturbance events that are still open
 #: (docs/tuning.md), so only the median is asserted: where the platform sits.
 EFFORT_MEDIAN_TOLERANCE = 0.15e-3  # m
+MAX_FORCE = load_design("miniature").actuator.max_force  # N: the loop's output limit (the shipped gains')
 
 
 @pytest.mark.timeout(180)
@@ -120,5 +121,11 @@ def test_heave_step_with_the_length_loop_in_the_driver_settles(ros, tmp_path) ->
     # The loop ran in the driver, in EFFORT mode, with the feed-forward.
     assert "in-process length loop" in log
     assert len(pid) > 50 and pid[-1].feedforward_active
-    np.testing.assert_allclose(np.array(pid[-1].output), np.array(pid[-1].p_term) + pid[-1].i_term
-                               + np.array(pid[-1].d_term) + pid[-1].feedforward, atol=1e-9)
+    # Output = P + I + D + feed-forward, clipped at the force limit on the legs flagged saturated.
+    last = pid[-1]
+    output = np.array(last.output)
+    total = np.array(last.p_term) + last.i_term + np.array(last.d_term) + last.feedforward
+    saturated = np.array(last.saturated, dtype=bool)
+    np.testing.assert_allclose(output[~saturated], total[~saturated], atol=1e-9)
+    np.testing.assert_allclose(output[saturated], np.clip(total[saturated], -MAX_FORCE, MAX_FORCE), atol=1e-9)
+    assert np.all(np.abs(total[saturated]) >= MAX_FORCE - 1e-9)

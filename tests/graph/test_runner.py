@@ -22,11 +22,16 @@ def test_background_nodes_run_at_a_lower_priority(tmp_path: Path) -> None:
         assert not graph.dead()
         fk_pid, ik_pid = graph.processes["fk"].pid, graph.processes["ik"].pid
         # nice execs the node: the process started is the node itself, at the lower priority.
-        # (nice's own command line names the node too: wait until nice has been replaced.)
+        # (nice's own command line names the node too, and during the exec the command line
+        # reads empty: wait until it is the node's.)
+        def is_node() -> bool:
+            argv = Path(f"/proc/{fk_pid}/cmdline").read_bytes().split(b"\0")
+            return not argv[0].endswith(b"nice") and any(a.endswith(b"/lib/hexapod_kinematics/fk") for a in argv)
+
         deadline = time.monotonic() + 10.0
-        while Path(f"/proc/{fk_pid}/cmdline").read_bytes().split(b"\0")[0].endswith(b"nice"):
-            assert time.monotonic() < deadline, "nice did not exec the node"
+        while not is_node():
+            assert graph.processes["fk"].poll() is None, graph.tail("fk")
+            assert time.monotonic() < deadline, Path(f"/proc/{fk_pid}/cmdline").read_bytes()
             time.sleep(0.05)
-        assert b"/lib/hexapod_kinematics/fk" in Path(f"/proc/{fk_pid}/cmdline").read_bytes()
         assert os.getpriority(os.PRIO_PROCESS, fk_pid) == min(own + BACKGROUND[("hexapod_kinematics", "fk")], 19)
         assert os.getpriority(os.PRIO_PROCESS, ik_pid) == own
