@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from hexapod.bag import BagReader
 from hexapod.casestudy import CASES, StepMetrics, simulate_step, step_metrics
-from hexapod.casestudy_cli import read_gains_file
+from hexapod.casestudy_cli import PoseLine, plot_pose, read_gains_file
 from hexapod.design import load_design
 from hexapod.kinematics import forward_kinematics
 from hexapod.transforms import rpy_from_rotation
@@ -172,32 +172,13 @@ def sim_figures(design: Any, case: str, gains: Any, feedforward: bool,
 def plot_case(path: Path, case: str, feedforward: bool, graph: list[tuple[np.ndarray, ...]],
               sim: tuple[np.ndarray, ...]) -> None:
     """The platform pose of the graph's runs and of the simulation, from measured leg lengths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
-    labels = ["x (mm)", "y (mm)", "z (mm)", "roll (deg)", "pitch (deg)", "yaw (deg)"]
     t_sim, pose_sim, ref = sim
-    for k, ax in enumerate(axes.ravel()):
-        scale = 1e3 if k < 3 else math.degrees(1.0)
-        ax.plot(t_sim, ref[:, k] * scale, "k--", lw=1, label="reference")
-        for n, (t, pose, _) in enumerate(graph):
-            ax.plot(t, pose[:, k] * scale, "C0", lw=0.8, alpha=0.8, label="graph" if n == 0 else None)
-        ax.plot(t_sim, pose_sim[:, k] * scale, "C1", lw=1.2, label="simulated plant")
-        ax.axvspan(RESPONSE, AFTER, color="0.9", zorder=0)
-        ax.set_ylabel(labels[k])
-        ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("time from the step (s)")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle(f"{case} step through the graph, feed-forward {'on' if feedforward else 'off'}: platform pose "
-                 f"from the measured leg lengths ({len(graph)} run{'s' if len(graph) > 1 else ''}; shaded: after "
-                 "the response window)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    lines: list[PoseLine] = [(t, pose, "graph" if n == 0 else None, {"color": "C0", "lw": 0.8, "alpha": 0.8})
+                             for n, (t, pose, _) in enumerate(graph)]
+    lines.append((t_sim, pose_sim, "simulated plant", {"color": "C1", "lw": 1.2}))
+    plot_pose(path, f"{case} step through the graph, feed-forward {'on' if feedforward else 'off'}: platform "
+              f"pose from the measured leg lengths ({len(graph)} run{'s' if len(graph) > 1 else ''}; shaded: "
+              "after the response window)", (t_sim, ref), lines, "time from the step (s)", (RESPONSE, AFTER))
 
 
 def _row(label: str, fig: dict[str, Any], case: str) -> str:

@@ -83,7 +83,7 @@ class InverseDynamicsNode(Node):
             self.counts["limited_path_unsolved"] += 1
             self.get_logger().warning("no platform pose for the limited leg setpoints; forces for the setpoint",
                                       throttle_duration_sec=1.0)
-            motion = (c.t_base, c.R_base_platform, c.v_base, c.omega_base, c.a_base, c.alpha_base)
+            motion = c.setpoint_motion
         result = inverse_dynamics(self.design, *motion, exact_ujoint=self.exact_ujoint)
         forces = result.forces[0]
         peak = float(np.max(np.abs(forces)))

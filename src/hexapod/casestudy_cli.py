@@ -19,12 +19,14 @@ from typing import Any, Callable
 
 import numpy as np
 import yaml
+from numpy.typing import NDArray
 
 from hexapod.control import GainError, PidGains
 from hexapod.design import Design, load_design
 from hexapod.errors import HexapodError
 
 _MM, _DEG = 1e3, 180.0 / math.pi
+FloatArray = NDArray[np.float64]
 
 
 class GainsFileError(HexapodError, ValueError):
@@ -140,26 +142,49 @@ def _plots(responses: dict[tuple[str, bool], Any], out: Path) -> list[Path]:
         plt.close(fig)
         written.append(path)
         # Platform pose against the reference (seed figures 21-22, 24-25).
-        fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
-        labels = ["x (mm)", "y (mm)", "z (mm)", "roll (deg)", "pitch (deg)", "yaw (deg)"]
-        for j, ax in enumerate(axes.ravel()):
-            scale = _MM if j < 3 else _DEG
-            ax.plot(r.time, r.reference_pose[:, j] * scale, "k--", lw=1, label="reference")
-            for ff, run in sorted(runs.items()):
-                ax.plot(run.time, run.pose[:, j] * scale, "C0" if ff else "C3",
-                        label=f"{'with' if ff else 'without'} feed-forward")
-            ax.set_ylabel(labels[j])
-            ax.grid(alpha=0.3)
-        for ax in axes[-1]:
-            ax.set_xlabel("time (s)")
-        axes[0, 0].legend(fontsize=7)
-        fig.suptitle(f"{case} step: platform pose in base")
-        fig.tight_layout()
         path = out / f"{case}_platform_pose.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        lines: list[PoseLine] = [(run.time, run.pose, f"{'with' if ff else 'without'} feed-forward",
+                                 {"color": "C0" if ff else "C3"}) for ff, run in sorted(runs.items())]
+        plot_pose(path, f"{case} step: platform pose in base", (r.time, r.reference_pose), lines, "time (s)")
         written.append(path)
     return written
+
+
+PoseLine = tuple[FloatArray, FloatArray, "str | None", dict[str, Any]]
+
+
+def plot_pose(path: Path, title: str, reference: tuple[FloatArray, FloatArray], lines: list[PoseLine],
+              xlabel: str, shade: tuple[float, float] | None = None) -> Path:
+    """A PNG of the platform pose (x, y, z in mm, roll, pitch, yaw in deg) against a reference.
+
+    ``reference`` and each line's ``(t, pose)`` are times (N,) s and poses (N, 6) (m, rad);
+    a line also has a legend label (None: none) and matplotlib keyword arguments; ``shade``
+    greys a span of time.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    labels = ["x (mm)", "y (mm)", "z (mm)", "roll (deg)", "pitch (deg)", "yaw (deg)"]
+    for j, ax in enumerate(axes.ravel()):
+        scale = _MM if j < 3 else _DEG
+        ax.plot(reference[0], reference[1][:, j] * scale, "k--", lw=1, label="reference")
+        for t, pose, label, style in lines:
+            ax.plot(t, pose[:, j] * scale, label=label, **style)
+        if shade is not None:
+            ax.axvspan(*shade, color="0.9", zorder=0)
+        ax.set_ylabel(labels[j])
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel(xlabel)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _summary_rows(responses: dict[tuple[str, bool], Any]) -> list[list[str]]:

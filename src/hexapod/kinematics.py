@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hexapod.design import Design, Geometry
 from hexapod.geometry import attachment_points
+from hexapod.transforms import skew
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -670,7 +671,7 @@ def platform_motion_from_legs(
 def _rotation_single(phi: FloatArray) -> FloatArray:
     """Rodrigues' formula for one rotation vector (3,), rad."""
     theta = math.sqrt(float(phi @ phi))
-    K = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
+    K = skew(phi)
     if theta < 1e-8:
         return np.eye(3) + K + 0.5 * (K @ K)
     return np.eye(3) + (math.sin(theta) / theta) * K + ((1.0 - math.cos(theta)) / (theta * theta)) * (K @ K)

@@ -195,6 +195,11 @@ class ConditionedSetpoint:
         """True when the pose was moved into the workspace."""
         return self.scale < 1.0
 
+    @property
+    def setpoint_motion(self) -> tuple[FloatArray, ...]:
+        """``(t, R, v, omega, a, alpha)`` of the (projected) setpoint itself."""
+        return (self.t_base, self.R_base_platform, self.v_base, self.omega_base, self.a_base, self.alpha_base)
+
 
 class SetpointConditioner:
     """Platform setpoints to safe leg setpoints: projection, inverse kinematics, motion limiter.
@@ -272,8 +277,7 @@ class SetpointConditioner:
         """
         if not setpoint.limited:
             self._last_pose = (setpoint.t_base, setpoint.R_base_platform)
-            return (setpoint.t_base, setpoint.R_base_platform, setpoint.v_base, setpoint.omega_base,
-                    setpoint.a_base, setpoint.alpha_base)
+            return setpoint.setpoint_motion
         guess = self._last_pose or (setpoint.t_base, setpoint.R_base_platform)
         motion = platform_motion_from_legs_single(self.design, setpoint.lengths, setpoint.length_rates,
                                                   setpoint.length_accelerations, guess)
